@@ -1,0 +1,161 @@
+//! One small trait per pipeline stage (architecture.md §2). `slam-pipeline` is generic over
+//! these; each algorithm crate implements one; `slam-cli` picks the implementations.
+//!
+//! Every trait has its own associated error type, so an implementation reports its own
+//! failures (`PreintError`, `PgoError`, …) and the pipeline wraps them once. The traits are
+//! object-safe once their associated types are fixed, and their methods work per scan or per
+//! batch, never per point, so hot loops stay monomorphised inside the implementing crate.
+
+use nalgebra::DMatrix;
+
+use crate::graph::{FactorGraph, Values};
+use crate::lie::{NavState, Se3};
+use crate::sensor::{ImuBias, ImuSample};
+use crate::time::Timestamp;
+
+/// The error bound of every stage trait.
+pub trait StageError: std::error::Error + Send + Sync + 'static {}
+impl<E: std::error::Error + Send + Sync + 'static> StageError for E {}
+
+/// The sensor's motion over a time interval, as needed for deskewing a sweep.
+///
+/// **Contract**: [`MotionModel::fixed_from_sensor`] gives the sensor pose at `t` in a frame
+/// that is fixed over the interval (for example the sensor frame at the interval's start);
+/// only relative poses `fixed_from_sensor(t_ref)⁻¹ · fixed_from_sensor(t)` are ever used, so the
+/// choice of fixed frame is the implementation's.
+pub trait MotionModel {
+    /// Why a pose is unavailable (time outside the interval, missing IMU data, ...).
+    type Error: StageError;
+    /// The interval `[start, end]` over which the model is valid.
+    fn interval(&self) -> (Timestamp, Timestamp);
+    /// The sensor pose at `t` in the model's fixed frame.
+    fn fixed_from_sensor(&self, t: Timestamp) -> Result<Se3, Self::Error>;
+}
+
+/// IMU pre-integration between two keyframes with a fixed bias estimate.
+pub trait Preintegrator {
+    /// Why a sample could not be integrated (non-finite values, non-positive `dt`, ...).
+    type Error: StageError;
+    /// Starts a new interval, integrating with the bias estimate `bias`.
+    fn reset(&mut self, bias: &ImuBias);
+    /// Integrates `sample`, held constant over `dt_s` seconds.
+    fn integrate(&mut self, sample: &ImuSample, dt_s: f64) -> Result<(), Self::Error>;
+    /// Total integrated time (s).
+    fn delta_t_s(&self) -> f64;
+    /// The state at the end of the interval predicted from `state_i` at its start, with the
+    /// bias `bias_i` (first-order bias correction from the integration bias).
+    fn predict(&self, state_i: &NavState, bias_i: &ImuBias) -> NavState;
+}
+
+/// The result of registering a source scan to a target.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Registration<P> {
+    /// The estimated transform.
+    pub target_from_source: P,
+    /// Information matrix of the estimate in the pose's tangent space (`Σ JᵀΩJ` at the optimum,
+    /// possibly scaled by the implementation; documented there).
+    pub information: DMatrix<f64>,
+    /// Number of correspondences used at the end.
+    pub inliers: usize,
+    /// Root-mean-square residual of the inliers (m).
+    pub rmse_m: f64,
+    /// Iterations run.
+    pub iterations: usize,
+    /// Whether the implementation's convergence test was met.
+    pub converged: bool,
+}
+
+/// Scan registration (scan-to-scan or scan-to-map matching).
+pub trait ScanRegistration {
+    /// Why registration failed (too few points, degenerate geometry, ...).
+    type Error: StageError;
+    /// The point type (`nalgebra::Point2<f64>`, `Point3<f32>`, ...).
+    type Point;
+    /// The pose type (`Se2`, `Se3`).
+    type Pose;
+    /// Estimates `target_from_source`, starting from `guess`.
+    fn register(
+        &mut self,
+        source: &[Self::Point],
+        target: &[Self::Point],
+        guess: &Self::Pose,
+    ) -> Result<Registration<Self::Pose>, Self::Error>;
+}
+
+/// A labelled estimate of one object from a multi-target filter.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrackEstimate<S> {
+    /// Label, stable over time for the same object.
+    pub label: u64,
+    /// Existence probability.
+    pub existence: f64,
+    /// State estimate.
+    pub state: S,
+}
+
+/// A multi-target filter (the CBMeMBer filter, or any other RFS filter).
+pub trait MultiTargetFilter {
+    /// Why a step failed.
+    type Error: StageError;
+    /// Measurement type.
+    type Measurement;
+    /// Single-object state type.
+    type State;
+    /// Predicts to time `t` (later than the last step).
+    fn predict(&mut self, t: Timestamp) -> Result<(), Self::Error>;
+    /// Updates with the measurement set received at the predicted time.
+    fn update(&mut self, measurements: &[Self::Measurement]) -> Result<(), Self::Error>;
+    /// The current estimates (the implementation's state extraction).
+    fn estimates(&self) -> Vec<TrackEstimate<Self::State>>;
+    /// Expected number of objects.
+    fn expected_cardinality(&self) -> f64;
+}
+
+/// Why an optimiser stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Termination {
+    /// Relative cost decrease below tolerance.
+    RelativeDecrease,
+    /// Absolute cost decrease below tolerance.
+    AbsoluteDecrease,
+    /// Gradient norm below tolerance.
+    Gradient,
+    /// Step norm below tolerance.
+    StepSize,
+    /// Iteration limit reached (not converged).
+    MaxIterations,
+    /// No step could decrease the cost (not converged).
+    NoDecrease,
+}
+
+/// What an optimisation did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OptimizationSummary {
+    /// Cost `½ Σ ρ(rᵀΩr)` at the start.
+    pub initial_cost: f64,
+    /// Cost at the end.
+    pub final_cost: f64,
+    /// Iterations run.
+    pub iterations: usize,
+    /// Why it stopped.
+    pub termination: Termination,
+}
+
+impl OptimizationSummary {
+    /// Whether the termination reason is a convergence test.
+    pub fn converged(&self) -> bool {
+        !matches!(self.termination, Termination::MaxIterations | Termination::NoDecrease)
+    }
+}
+
+/// A nonlinear least-squares optimiser over a [`FactorGraph`].
+pub trait GraphOptimizer {
+    /// Why optimisation failed (singular system, non-finite cost, ...).
+    type Error: StageError;
+    /// Minimises the graph's cost, updating `values` in place.
+    fn optimize(
+        &mut self,
+        graph: &FactorGraph,
+        values: &mut Values,
+    ) -> Result<OptimizationSummary, Self::Error>;
+}
