@@ -1,0 +1,340 @@
+//! The command line of architecture.md §7, parsed into typed arguments.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use slam_core::RobustKernel;
+
+/// LiDAR-inertial SLAM toolkit: pose-graph optimisation, IMU pre-integration, deskew,
+/// CBMeMBer tracking, simulation, evaluation and the full pipeline.
+///
+/// Every subcommand takes --json and then prints exactly one JSON object on stdout; logs and
+/// progress go to stderr.
+#[derive(Debug, Parser)]
+#[command(name = "slam", version, propagate_version = true)]
+pub(crate) struct Cli {
+    /// Print exactly one JSON object on stdout.
+    #[arg(long, global = true)]
+    pub(crate) json: bool,
+    /// What to do.
+    #[command(subcommand)]
+    pub(crate) command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub(crate) enum Command {
+    /// Optimise a pose graph (g2o file).
+    Optimize(OptimizeArgs),
+    /// Pre-integrate IMU samples from a CSV file (t,ax,ay,az,gx,gy,gz).
+    Preint(PreintArgs),
+    /// Deskew a scan (CSV t,x,y,z) under a constant body twist.
+    Deskew(DeskewArgs),
+    /// Run the CBMeMBer filter on a truth-and-measurement scenario file.
+    Track(TrackArgs),
+    /// Write a simulated dataset.
+    Sim(SimArgs),
+    /// Inspect datasets.
+    Dataset {
+        /// What to do with the dataset.
+        #[command(subcommand)]
+        command: DatasetCommand,
+    },
+    /// Trajectory metrics.
+    Eval {
+        /// Which metric.
+        #[command(subcommand)]
+        command: EvalCommand,
+    },
+    /// Run the SLAM pipeline on a dataset.
+    Run(RunArgs),
+}
+
+impl Command {
+    /// The subcommand as typed on the command line.
+    pub(crate) fn name(&self) -> &'static str {
+        match self {
+            Command::Optimize(_) => "optimize",
+            Command::Preint(_) => "preint",
+            Command::Deskew(_) => "deskew",
+            Command::Track(_) => "track",
+            Command::Sim(_) => "sim",
+            Command::Dataset { command: DatasetCommand::Info(_) } => "dataset info",
+            Command::Eval { command: EvalCommand::Ape(_) } => "eval ape",
+            Command::Eval { command: EvalCommand::Rpe(_) } => "eval rpe",
+            Command::Eval { command: EvalCommand::Relations(_) } => "eval relations",
+            Command::Run(_) => "run",
+        }
+    }
+}
+
+/// Initial guess for `optimize`.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub(crate) enum InitMode {
+    /// The vertices in the file.
+    File,
+    /// Compose the odometry chain.
+    Odometry,
+    /// Chordal relaxation.
+    Chordal,
+}
+
+/// Nonlinear solver for `optimize`.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub(crate) enum SolverKind {
+    /// Levenberg–Marquardt.
+    Lm,
+    /// Gauss–Newton.
+    Gn,
+    /// Powell's dogleg.
+    Dogleg,
+}
+
+/// Arguments of `slam optimize`.
+#[derive(Debug, Args)]
+pub(crate) struct OptimizeArgs {
+    /// The g2o file.
+    pub(crate) input: PathBuf,
+    /// Write the optimised graph here (g2o).
+    #[arg(long)]
+    pub(crate) out: Option<PathBuf>,
+    /// Initial guess.
+    #[arg(long, value_enum, default_value = "file")]
+    pub(crate) init: InitMode,
+    /// Solver.
+    #[arg(long, value_enum, default_value = "lm")]
+    pub(crate) solver: SolverKind,
+    /// Robust kernel: none, huber:K, cauchy:K, geman-mcclure:K or dcs:K.
+    #[arg(long, default_value = "none", value_parser = parse_robust)]
+    pub(crate) robust: RobustKernel,
+    /// Iteration limit.
+    #[arg(long, default_value_t = 100)]
+    pub(crate) max_iters: usize,
+    /// Certify global optimality (SE-Sync).
+    #[arg(long)]
+    pub(crate) certify: bool,
+}
+
+fn parse_robust(s: &str) -> Result<RobustKernel, String> {
+    s.parse().map_err(|e: slam_core::RobustKernelError| e.to_string())
+}
+
+/// Pre-integration scheme.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub(crate) enum Scheme {
+    /// GTSAM 4.3's tangent-space scheme (its default).
+    Tangent,
+    /// Forster et al.'s on-manifold scheme.
+    Manifold,
+}
+
+/// Arguments of `slam preint`.
+#[derive(Debug, Args)]
+pub(crate) struct PreintArgs {
+    /// IMU CSV with header t,ax,ay,az,gx,gy,gz.
+    #[arg(long)]
+    pub(crate) csv: PathBuf,
+    /// Integration scheme.
+    #[arg(long, value_enum, default_value = "tangent")]
+    pub(crate) scheme: Scheme,
+    /// Gravity magnitude (m/s², Z-up world).
+    #[arg(long, default_value_t = 9.81)]
+    pub(crate) gravity: f64,
+    /// Accelerometer noise density (m/s²/√Hz).
+    #[arg(long)]
+    pub(crate) accel_sigma: Option<f64>,
+    /// Gyroscope noise density (rad/s/√Hz).
+    #[arg(long)]
+    pub(crate) gyro_sigma: Option<f64>,
+    /// Integration noise density (m/s/√Hz).
+    #[arg(long)]
+    pub(crate) integration_sigma: Option<f64>,
+    /// Accelerometer bias estimate AX AY AZ (m/s²).
+    #[arg(long, num_args = 3, allow_negative_numbers = true, value_names = ["AX", "AY", "AZ"])]
+    pub(crate) bias_acc: Option<Vec<f64>>,
+    /// Gyroscope bias estimate GX GY GZ (rad/s).
+    #[arg(long, num_args = 3, allow_negative_numbers = true, value_names = ["GX", "GY", "GZ"])]
+    pub(crate) bias_gyro: Option<Vec<f64>>,
+}
+
+/// Reference time of a deskewed scan.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub(crate) enum ReferenceTime {
+    /// The first point's time.
+    Start,
+    /// Half-way.
+    Mid,
+    /// The last point's time.
+    End,
+}
+
+/// Arguments of `slam deskew`.
+#[derive(Debug, Args)]
+pub(crate) struct DeskewArgs {
+    /// Scan CSV with header t,x,y,z (t in seconds).
+    #[arg(long)]
+    pub(crate) scan: PathBuf,
+    /// Body twist VX VY VZ (m/s) WX WY WZ (rad/s).
+    #[arg(long, num_args = 6, allow_negative_numbers = true,
+          value_names = ["VX", "VY", "VZ", "WX", "WY", "WZ"])]
+    pub(crate) twist: Vec<f64>,
+    /// Reference time.
+    #[arg(long, value_enum, default_value = "end")]
+    pub(crate) reference: ReferenceTime,
+    /// Output CSV.
+    #[arg(long)]
+    pub(crate) out: PathBuf,
+}
+
+/// Arguments of `slam track`.
+#[derive(Debug, Args)]
+pub(crate) struct TrackArgs {
+    /// Truth-and-measurement scenario (JSON).
+    #[arg(long)]
+    pub(crate) scenario: PathBuf,
+}
+
+/// Arguments of `slam sim`.
+#[derive(Debug, Args)]
+pub(crate) struct SimArgs {
+    /// Scenario name.
+    #[arg(long)]
+    pub(crate) scenario: String,
+    /// Random seed.
+    #[arg(long, default_value_t = 0)]
+    pub(crate) seed: u64,
+    /// Output folder.
+    #[arg(long)]
+    pub(crate) out: PathBuf,
+}
+
+/// `slam dataset ...`.
+#[derive(Debug, Subcommand)]
+pub(crate) enum DatasetCommand {
+    /// What a dataset holds.
+    Info(DatasetInfoArgs),
+}
+
+/// Arguments of `slam dataset info`.
+#[derive(Debug, Args)]
+pub(crate) struct DatasetInfoArgs {
+    /// Dataset file or folder.
+    pub(crate) path: PathBuf,
+}
+
+/// Trajectory alignment.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub(crate) enum Alignment {
+    /// None.
+    None,
+    /// Planar rigid.
+    Se2,
+    /// Rigid.
+    Se3,
+    /// Similarity (rigid and scale).
+    Sim3,
+}
+
+/// `slam eval ...`.
+#[derive(Debug, Subcommand)]
+pub(crate) enum EvalCommand {
+    /// Absolute pose error.
+    Ape(ApeArgs),
+    /// Relative pose error.
+    Rpe(RpeArgs),
+    /// Kümmerle et al. relations error.
+    Relations(RelationsArgs),
+}
+
+/// Arguments of `slam eval ape`.
+#[derive(Debug, Args)]
+pub(crate) struct ApeArgs {
+    /// Reference trajectory.
+    pub(crate) reference: PathBuf,
+    /// Estimated trajectory.
+    pub(crate) estimate: PathBuf,
+    /// Alignment before comparison.
+    #[arg(long, value_enum, default_value = "none")]
+    pub(crate) align: Alignment,
+}
+
+/// Arguments of `slam eval rpe`.
+#[derive(Debug, Args)]
+pub(crate) struct RpeArgs {
+    /// Reference trajectory.
+    pub(crate) reference: PathBuf,
+    /// Estimated trajectory.
+    pub(crate) estimate: PathBuf,
+    /// Frame delta between compared pairs.
+    #[arg(long, default_value_t = 1)]
+    pub(crate) delta: usize,
+}
+
+/// Arguments of `slam eval relations`.
+#[derive(Debug, Args)]
+pub(crate) struct RelationsArgs {
+    /// Relations file.
+    pub(crate) relations: PathBuf,
+    /// Estimated trajectory.
+    pub(crate) estimate: PathBuf,
+}
+
+/// The four model variants of the paper's ablation (architecture.md §5).
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub(crate) enum Variant {
+    /// Laser odometry only, constant-velocity deskew.
+    Lloa,
+    /// IMU deskew and IMU factor, PGO with loop closures.
+    LloaImupiPgo,
+    /// CBMeMBer map features and moving objects, PGO with loop closures.
+    LloaPgoCbmember,
+    /// Everything.
+    LloaImupiPgoCbmember,
+}
+
+/// Arguments of `slam run`.
+#[derive(Debug, Args)]
+pub(crate) struct RunArgs {
+    /// Dataset (CARMEN log or slam-sim folder).
+    pub(crate) dataset: PathBuf,
+    /// Model variant.
+    #[arg(long, value_enum, default_value = "lloa-imupi-pgo-cbmember")]
+    pub(crate) variant: Variant,
+    /// Output folder.
+    #[arg(long)]
+    pub(crate) out: PathBuf,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    #[test]
+    fn the_command_line_definition_is_consistent() {
+        Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn robust_kernels_parse() {
+        let cli = Cli::try_parse_from(["slam", "optimize", "a.g2o", "--robust", "huber:1.5"])
+            .expect("parses");
+        let Command::Optimize(args) = cli.command else { panic!("wrong command") };
+        assert_eq!(args.robust, RobustKernel::huber(1.5).expect("valid"));
+        assert!(
+            Cli::try_parse_from(["slam", "optimize", "a.g2o", "--robust", "huber:-1"]).is_err()
+        );
+        assert!(Cli::try_parse_from(["slam", "optimize", "a.g2o", "--robust", "bogus"]).is_err());
+    }
+
+    #[test]
+    fn negative_numbers_are_values() {
+        let cli = Cli::try_parse_from([
+            "slam", "deskew", "--scan", "s.csv", "--twist", "1", "0", "0", "0", "0", "-0.5",
+            "--out", "o.csv",
+        ])
+        .expect("parses");
+        let Command::Deskew(args) = cli.command else { panic!("wrong command") };
+        assert_eq!(args.twist, [1.0, 0.0, 0.0, 0.0, 0.0, -0.5]);
+    }
+}
