@@ -1,0 +1,144 @@
+//! `cargo xtask ci`: the checks CI runs, in order, stopping at the first failure.
+
+use std::path::Path;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context as _, Result, bail};
+
+use crate::process;
+
+/// What one CI step runs.
+enum Action {
+    /// A cargo command: its arguments and extra environment variables.
+    Cargo {
+        /// The arguments after `cargo`.
+        args: &'static [&'static str],
+        /// Environment variables set for it.
+        env: &'static [(&'static str, &'static str)],
+    },
+    /// `cargo xtask tidy`, run in this process.
+    Tidy,
+}
+
+/// One CI step.
+struct Step {
+    /// The short name used in messages.
+    name: &'static str,
+    /// What it runs.
+    action: Action,
+}
+
+/// The CI steps, in the order they run.
+const STEPS: &[Step] = &[
+    Step {
+        name: "fmt",
+        action: Action::Cargo { args: &["fmt", "--all", "--", "--check"], env: &[] },
+    },
+    Step {
+        name: "clippy",
+        action: Action::Cargo {
+            args: &["clippy", "--workspace", "--all-targets", "--locked", "--", "-D", "warnings"],
+            env: &[],
+        },
+    },
+    Step {
+        name: "test",
+        action: Action::Cargo { args: &["test", "--workspace", "--locked"], env: &[] },
+    },
+    Step {
+        name: "doc",
+        action: Action::Cargo {
+            args: &["doc", "--workspace", "--no-deps", "--locked"],
+            env: &[("RUSTDOCFLAGS", "-D warnings")],
+        },
+    },
+    Step { name: "tidy", action: Action::Tidy },
+];
+
+/// Runs every step from the workspace root; the first failing one ends the run with an error
+/// that names it.
+pub(crate) fn run() -> Result<()> {
+    let root = process::workspace_root();
+    let started = Instant::now();
+    let mut timings = Vec::with_capacity(STEPS.len());
+    for (index, step) in STEPS.iter().enumerate() {
+        let shown = match step.action {
+            Action::Cargo { args, env } => process::display(&command(&root, args, env)),
+            Action::Tidy => "cargo xtask tidy (in this process)".to_owned(),
+        };
+        eprintln!("\n==> ci step {}/{} `{}`: {shown}", index + 1, STEPS.len(), step.name);
+        let step_started = Instant::now();
+        let outcome = run_step(&root, step);
+        let elapsed = step_started.elapsed();
+        match outcome {
+            Ok(()) => eprintln!("<== ci step `{}` passed in {}", step.name, seconds(elapsed)),
+            Err(err) => {
+                eprintln!("<== ci step `{}` FAILED after {}", step.name, seconds(elapsed));
+                return Err(err.context(format!("ci step `{}` failed: `{shown}`", step.name)));
+            }
+        }
+        timings.push((step.name, elapsed));
+    }
+    eprintln!("\nci passed in {}:", seconds(started.elapsed()));
+    for (name, elapsed) in timings {
+        eprintln!("  {name:<8} {}", seconds(elapsed));
+    }
+    Ok(())
+}
+
+/// Runs one step; an error when it fails.
+fn run_step(root: &Path, step: &Step) -> Result<()> {
+    match step.action {
+        Action::Cargo { args, env } => {
+            let status = command(root, args, env).status().context("could not start it")?;
+            if !status.success() {
+                bail!("{status}");
+            }
+            Ok(())
+        }
+        Action::Tidy => crate::tidy::run(),
+    }
+}
+
+/// The command of a cargo step, run in `root` with stdout and stderr passed through.
+fn command(root: &Path, args: &[&str], env: &[(&str, &str)]) -> Command {
+    let mut command = process::cargo(root, args);
+    for (key, value) in env {
+        command.env(key, value);
+    }
+    command
+}
+
+/// A duration as seconds with one decimal, e.g. `12.3 s`.
+fn seconds(duration: Duration) -> String {
+    format!("{:.1} s", duration.as_secs_f64())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn steps_run_in_the_documented_order() {
+        let names: Vec<_> = STEPS.iter().map(|step| step.name).collect();
+        assert_eq!(names, ["fmt", "clippy", "test", "doc", "tidy"]);
+        let root = Path::new("/ws");
+        let shown: Vec<_> = STEPS
+            .iter()
+            .filter_map(|step| match step.action {
+                Action::Cargo { args, env } => Some(process::display(&command(root, args, env))),
+                Action::Tidy => None,
+            })
+            .collect();
+        assert_eq!(
+            shown,
+            [
+                "cargo fmt --all -- --check",
+                "cargo clippy --workspace --all-targets --locked -- -D warnings",
+                "cargo test --workspace --locked",
+                "RUSTDOCFLAGS='-D warnings' cargo doc --workspace --no-deps --locked",
+            ]
+        );
+    }
+}
