@@ -35,9 +35,11 @@ fn main() {
             Vector6::new(w.x, w.y, w.z, k.sin() * 3.0, k.cos() * 2.0, 0.5)
         })
         .collect();
-    let rots: Vec<So3> = twists.iter().map(|x| So3::exp(&x.fixed_rows::<3>(0).into_owned())).collect();
+    let rots: Vec<So3> =
+        twists.iter().map(|x| So3::exp(&x.fixed_rows::<3>(0).into_owned())).collect();
     let poses: Vec<Se3> = twists.iter().map(Se3::exp).collect();
-    let rvecs: Vec<Vector3<f64>> = twists.iter().map(|x| x.fixed_rows::<3>(0).into_owned()).collect();
+    let rvecs: Vec<Vector3<f64>> =
+        twists.iter().map(|x| x.fixed_rows::<3>(0).into_owned()).collect();
 
     let results = [
         ("so3_exp_ns", ns_per_call(&rvecs, So3::exp)),
