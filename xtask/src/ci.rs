@@ -38,7 +38,16 @@ const STEPS: &[Step] = &[
     Step {
         name: "clippy",
         action: Action::Cargo {
-            args: &["clippy", "--workspace", "--all-targets", "--locked", "--", "-D", "warnings"],
+            args: &[
+                "clippy",
+                "--workspace",
+                "--all-targets",
+                "--all-features",
+                "--locked",
+                "--",
+                "-D",
+                "warnings",
+            ],
             env: &[],
         },
     },
@@ -135,7 +144,7 @@ mod tests {
             shown,
             [
                 "cargo fmt --all -- --check",
-                "cargo clippy --workspace --all-targets --locked -- -D warnings",
+                "cargo clippy --workspace --all-targets --all-features --locked -- -D warnings",
                 "cargo test --workspace --locked",
                 "RUSTDOCFLAGS='-D warnings' cargo doc --workspace --no-deps --locked",
             ]
