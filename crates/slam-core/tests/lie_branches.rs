@@ -258,3 +258,25 @@ fn rotation_constructors_validate() {
     assert!(So2::from_cos_sin(0.0, 0.0).is_err());
     assert!(So2::from_cos_sin(f64::INFINITY, 0.0).is_err());
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 128, .. ProptestConfig::default() })]
+
+    /// `Exp` equals the matrix exponential of the hat matrix (nalgebra's Padé `expm`, an
+    /// independent implementation), and `Ad(Exp ξ) = expm(ad_ξ)`.
+    #[test]
+    fn exp_is_the_matrix_exponential(xi in st::twist3(3.0), zeta in st::twist2(3.0)) {
+        let m = Se3::hat(&xi);
+        prop_assert_eq!(Se3::vee(&m), xi);
+        let e = Se3::exp(&xi).to_matrix();
+        prop_assert!((m.exp() - e).amax() < 1e-12 * (1.0 + xi.norm()), "{}", m.exp() - e);
+        let ad = Se3::exp(&xi).adjoint();
+        prop_assert!((Se3::ad(&xi).exp() - ad).amax() < 1e-11 * (1.0 + xi.norm() * xi.norm()));
+        let w = xi.fixed_rows::<3>(0).into_owned();
+        prop_assert!((hat(&w).exp() - So3::exp(&w).matrix()).amax() < 1e-13);
+        let m2 = Se2::hat(&zeta);
+        prop_assert_eq!(Se2::vee(&m2), zeta);
+        prop_assert!((m2.exp() - Se2::exp(&zeta).to_matrix()).amax() < 1e-12 * (1.0 + zeta.norm()));
+        prop_assert!((Se2::ad(&zeta).exp() - Se2::exp(&zeta).adjoint()).amax() < 1e-11 * (1.0 + zeta.norm() * zeta.norm()));
+    }
+}

@@ -64,6 +64,21 @@ impl Se2 {
         Matrix3::new(c, -s, self.translation.x, s, c, self.translation.y, 0.0, 0.0, 1.0)
     }
 
+    /// The Lie-algebra matrix `ξ^ = [[0, −ω, v_x], [ω, 0, v_y], [0, 0, 0]]` of
+    /// `ξ = [v_x, v_y, ω]`, so that `Exp(ξ) = expm(ξ^)`.
+    pub fn hat(xi: &Vector3<f64>) -> Matrix3<f64> {
+        Matrix3::new(0.0, -xi.z, xi.x, xi.z, 0.0, xi.y, 0.0, 0.0, 0.0)
+    }
+    /// The inverse of [`Se2::hat`].
+    pub fn vee(m: &Matrix3<f64>) -> Vector3<f64> {
+        Vector3::new(m[(0, 2)], m[(1, 2)], m[(1, 0)])
+    }
+    /// The small adjoint `ad_ξ = [[ωJ, −J v], [0, 0]]` (`J` the planar cross matrix);
+    /// `Ad(Exp ξ) = expm(ad_ξ)`.
+    pub fn ad(xi: &Vector3<f64>) -> Matrix3<f64> {
+        Matrix3::new(0.0, -xi.z, xi.y, xi.z, 0.0, -xi.x, 0.0, 0.0, 0.0)
+    }
+
     /// Transforms a point: `R p + t`.
     pub fn transform_point(&self, p: &Point2<f64>) -> Point2<f64> {
         Point2::from(self.rotation.act(&p.coords) + self.translation)

@@ -99,6 +99,26 @@ impl Se3 {
         j_pose.fixed_view_mut::<3, 3>(0, 3).copy_from(&-Matrix3::identity());
         (q, j_pose, self.rotation.matrix().transpose())
     }
+    /// The Lie-algebra matrix `ξ^ = [[ω^, v], [0, 0]]` of `ξ = [ω; v]`, so that
+    /// `Exp(ξ) = expm(ξ^)`.
+    pub fn hat(xi: &Vector6<f64>) -> Matrix4<f64> {
+        let (w, v) = split(xi);
+        let mut m = Matrix4::zeros();
+        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&hat(&w));
+        m.fixed_view_mut::<3, 1>(0, 3).copy_from(&v);
+        m
+    }
+    /// The inverse of [`Se3::hat`] (reads the strictly lower triangle of the rotation block).
+    pub fn vee(m: &Matrix4<f64>) -> Vector6<f64> {
+        Vector6::new(m[(2, 1)], m[(0, 2)], m[(1, 0)], m[(0, 3)], m[(1, 3)], m[(2, 3)])
+    }
+    /// The small adjoint `ad_ξ = [[ω^, 0], [v^, ω^]]`, the matrix of `η ↦ [ξ^, η^]^∨`;
+    /// `Ad(Exp ξ) = expm(ad_ξ)`.
+    pub fn ad(xi: &Vector6<f64>) -> Matrix6<f64> {
+        let (w, v) = split(xi);
+        lower_block(&hat(&w), &hat(&v))
+    }
+
     /// Rotates (without translating) a free vector.
     pub fn transform_vector(&self, v: &Vector3<f64>) -> Vector3<f64> {
         self.rotation.act(v)
