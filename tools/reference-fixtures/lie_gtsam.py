@@ -2,9 +2,9 @@
 """Reference values of GTSAM 4.3.0's Lie-group maps, for `crates/slam-core/tests/gtsam_lie.rs`.
 
 Regenerate (from the repository root, with the reference venv made by
-`bash /work/shared/tools/reference/setup.sh /tmp/venv-reference`):
+`bash ../shared/tools/reference/setup.sh .venv-reference`):
 
-    /tmp/venv-reference/bin/python tools/reference-fixtures/lie_gtsam.py > crates/slam-core/tests/fixtures/lie_gtsam.json
+    .venv-reference/bin/python tools/reference-fixtures/lie_gtsam.py > crates/slam-core/tests/fixtures/lie_gtsam.json
 
 The output is deterministic: the random inputs come from `numpy.random.default_rng(SEED)` and the
 special points (angles 0, 1e-12, ..., pi - 1e-9 and exact pi rotations) are listed explicitly.
@@ -42,7 +42,7 @@ import numpy as np
 
 SEED = 20240607
 COMMAND = (
-    "/tmp/venv-reference/bin/python tools/reference-fixtures/lie_gtsam.py"
+    ".venv-reference/bin/python tools/reference-fixtures/lie_gtsam.py"
     " > crates/slam-core/tests/fixtures/lie_gtsam.json"
 )
 PI = float(np.pi)
