@@ -1,0 +1,15 @@
+#![doc = include_str!("../README.md")]
+#![warn(missing_docs)]
+
+pub mod chordal;
+pub mod error;
+pub mod factors;
+pub mod g2o;
+pub mod init;
+pub mod problem;
+pub mod solver;
+
+pub use error::PgoError;
+pub use factors::{BetweenFactor, PointObservationFactor, PriorFactor, RangeBearingFactor};
+pub use problem::Problem;
+pub use solver::{IterationInfo, Method, Optimizer, OptimizerOptions, Report};

@@ -1,0 +1,104 @@
+//! pgo-core on every g2o benchmark of `$SLAM_DATA/g2o` against GTSAM 4.3's Levenberg–Marquardt
+//! (the fixture `fixtures/gtsam_lm.json`, made by `tools/reference-fixtures/pgo_gtsam_all.py`):
+//! from the same initial guess the final cost must equal GTSAM's to a relative 1e-6 or be lower;
+//! from the chordal initialisation it must be no higher than from odometry, and below GTSAM's
+//! local minimum on torus3D.
+
+use std::path::PathBuf;
+
+use pgo_core::g2o::{ReadOptions, read_g2o_file};
+use pgo_core::init::{InitMode, initialize};
+use pgo_core::{Optimizer, OptimizerOptions, Problem};
+use serde_json::Value;
+use slam_core::graph::RobustKernel;
+
+fn data_dir() -> Option<PathBuf> {
+    let dir = match std::env::var_os("SLAM_DATA") {
+        Some(d) => PathBuf::from(d),
+        None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/datasets"),
+    };
+    if dir.join("g2o").is_dir() {
+        Some(dir)
+    } else {
+        eprintln!("skipped: no g2o datasets at {} (set SLAM_DATA)", dir.display());
+        None
+    }
+}
+
+fn fixture() -> Value {
+    serde_json::from_str(include_str!("fixtures/gtsam_lm.json")).expect("valid fixture")
+}
+
+/// Final cost of LM from `mode`, with default options.
+fn optimize(path: &std::path::Path, mode: InitMode) -> (f64, f64, usize, bool) {
+    let mut g = read_g2o_file(path, &ReadOptions::default()).expect("parses");
+    initialize(&mut g, mode).expect("initial guess");
+    let mut p = Problem::from_g2o(&g, RobustKernel::none()).expect("problem");
+    let opt = Optimizer::new(OptimizerOptions::default()).with_fixed(p.fixed.iter().copied());
+    let r = opt.run(&p.graph, &mut p.values).expect("optimises");
+    (r.initial_cost, r.final_cost, r.iterations, r.converged())
+}
+
+#[test]
+fn final_costs_match_or_beat_gtsam_from_the_same_guess() {
+    let Some(dir) = data_dir() else { return };
+    let fx = fixture();
+    let files = fx["files"].as_array().expect("files");
+    assert_eq!(files.len(), 11);
+    for f in files {
+        let name = f["file"].as_str().expect("name");
+        let (initial, fin, iterations, converged) = optimize(&dir.join(name), InitMode::File);
+        let gtsam_initial = f["initial_cost"].as_f64().expect("initial");
+        let gtsam = f["final_cost"].as_f64().expect("final");
+        let tight = f["final_cost_tight"].as_f64().expect("tight");
+        eprintln!(
+            "{name}: initial {initial:.9e} (GTSAM {gtsam_initial:.9e}), final {fin:.12e} in {iterations} \
+             iterations (converged {converged}); GTSAM {gtsam:.12e}, tight {tight:.12e}"
+        );
+        // The same initial guess (file vertices, or the odometry chain for edges-only files).
+        assert!(
+            (initial - gtsam_initial).abs() <= 1e-9 * gtsam_initial,
+            "{name}: initial cost differs"
+        );
+        assert!(fin <= gtsam * (1.0 + 1e-6), "{name}: {fin} above GTSAM's {gtsam}");
+        // And not below GTSAM's own tight optimum by more than round-off: the same minimum.
+        if name.contains("torus3D") || name.contains("MIT") {
+            continue; // GTSAM's tight run goes further than 100 iterations (290 and 37).
+        }
+        assert!(fin >= tight * (1.0 - 1e-9), "{name}: {fin} below GTSAM's tight {tight}");
+    }
+}
+
+#[test]
+fn chordal_initialisation_is_no_worse_than_odometry() {
+    let Some(dir) = data_dir() else { return };
+    for name in [
+        "g2o/3d/torus3D.g2o",
+        "g2o/3d/sphere2500.g2o",
+        "g2o/3d/parking-garage.g2o",
+        "g2o/3d/smallGrid3D.g2o",
+        "g2o/3d/tinyGrid3D.g2o",
+        "g2o/2d/M3500.g2o",
+        "g2o/2d/kitti_00.g2o",
+        "g2o/2d/intel.g2o",
+        "g2o/2d/MIT.g2o",
+        "g2o/2d/CSAIL.g2o",
+        "g2o/2d/manhattan.g2o",
+    ] {
+        let (ci, chordal, _, _) = optimize(&dir.join(name), InitMode::Chordal);
+        if name.contains("torus3D") {
+            // From odometry, LM (GTSAM's and ours) stops in a local minimum near 2.995e4.
+            eprintln!("{name}: chordal {ci:.6e} -> {chordal:.12e}");
+            assert!(chordal < 29953.80, "torus3D from chordal: {chordal}");
+            continue;
+        }
+        let (oi, odometry, _, _) = optimize(&dir.join(name), InitMode::Odometry);
+        eprintln!(
+            "{name}: chordal {ci:.6e} -> {chordal:.12e}; odometry {oi:.6e} -> {odometry:.12e}"
+        );
+        assert!(
+            chordal <= odometry * (1.0 + 1e-6),
+            "{name}: chordal {chordal} > odometry {odometry}"
+        );
+    }
+}
