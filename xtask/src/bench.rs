@@ -30,12 +30,20 @@ struct Bench {
 }
 
 /// Every benchmark `cargo xtask bench` knows, in the order `bench` without names runs them.
-const BENCHES: &[Bench] = &[Bench {
-    name: "lie",
-    package: "slam-core",
-    target: "lie",
-    about: "slam-core Lie groups: exp, log, compose",
-}];
+const BENCHES: &[Bench] = &[
+    Bench {
+        name: "lie",
+        package: "slam-core",
+        target: "lie",
+        about: "slam-core Lie groups: ns per exp, log, compose and Jacobians",
+    },
+    Bench {
+        name: "pgo",
+        package: "pgo-core",
+        target: "pgo",
+        about: "pgo-core Levenberg-Marquardt on every g2o file under $SLAM_DATA/g2o",
+    },
+];
 
 /// The default number of measured runs.
 const DEFAULT_RUNS: usize = 5;

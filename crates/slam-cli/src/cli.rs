@@ -113,6 +113,23 @@ pub(crate) struct OptimizeArgs {
     /// Certify global optimality (SE-Sync).
     #[arg(long)]
     pub(crate) certify: bool,
+    /// How EDGE_SE3:QUAT information is read: gtsam (GTSAM 4.3's readG2o: re-ordered, not
+    /// rescaled) or g2o (g2o's quaternion-error meaning, converted exactly).
+    #[arg(long, value_enum, default_value = "gtsam")]
+    pub(crate) g2o_semantics: G2oSemantics,
+    /// Replace a non-positive-definite information matrix by the nearest positive-definite one
+    /// (counted in pd_repairs) instead of failing.
+    #[arg(long)]
+    pub(crate) repair_information: bool,
+}
+
+/// How the 3-D information of a g2o file is read.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub(crate) enum G2oSemantics {
+    /// GTSAM 4.3's readG2o.
+    Gtsam,
+    /// g2o's own.
+    G2o,
 }
 
 fn parse_robust(s: &str) -> Result<RobustKernel, String> {

@@ -2,6 +2,7 @@
 #![warn(missing_docs)]
 
 mod cli;
+mod optimize;
 
 use std::process::ExitCode;
 
@@ -13,10 +14,33 @@ use cli::{Cli, Command, DatasetCommand, EvalCommand};
 const EXIT_NOT_AVAILABLE: u8 = 2;
 
 /// A capability the command needs and the issue that delivers it.
+#[derive(Debug)]
 struct Missing {
     capability: &'static str,
     issue: u32,
 }
+
+/// The error a command returns when an option needs a capability this build lacks; `main`
+/// turns it into exit status 2.
+#[derive(Debug)]
+pub(crate) struct NotAvailable {
+    /// What is missing.
+    pub(crate) capability: &'static str,
+    /// The issue that delivers it.
+    pub(crate) issue: u32,
+}
+
+impl std::fmt::Display for NotAvailable {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "not available yet: this build has no {} (issue #{}); nothing was computed or written",
+            self.capability, self.issue
+        )
+    }
+}
+
+impl std::error::Error for NotAvailable {}
 
 fn missing(command: &Command) -> Missing {
     let (capability, issue) = match command {
@@ -43,10 +67,39 @@ fn missing(command: &Command) -> Missing {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let m = missing(&cli.command);
+    let result = match &cli.command {
+        Command::Optimize(args) => optimize::run(args),
+        other => return not_available(other),
+    };
+    match result {
+        Ok(report) => {
+            if cli.json {
+                println!("{report}");
+            } else {
+                match serde_json::to_string_pretty(&report) {
+                    Ok(text) => println!("{text}"),
+                    Err(e) => eprintln!("slam: {e}"),
+                }
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) if e.is::<NotAvailable>() => {
+            eprintln!("slam {}: {e}", cli.command.name());
+            ExitCode::from(EXIT_NOT_AVAILABLE)
+        }
+        Err(e) => {
+            eprintln!("slam {}: error: {e:#}", cli.command.name());
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Exits with status 2 naming the capability `command` needs.
+fn not_available(command: &Command) -> ExitCode {
+    let m = missing(command);
     eprintln!(
         "slam {}: not available yet: this build has no {} (issue #{}); nothing was computed or written",
-        cli.command.name(),
+        command.name(),
         m.capability,
         m.issue
     );

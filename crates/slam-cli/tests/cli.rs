@@ -27,7 +27,7 @@ fn help_lists_every_subcommand() {
 #[test]
 fn unbuilt_commands_exit_2_and_name_what_is_missing() {
     let cases: &[(&[&str], &str)] = &[
-        (&["optimize", "x.g2o", "--json"], "pgo-core"),
+        (&["optimize", "x.g2o", "--certify", "--json"], "certification"),
         (&["preint", "--csv", "x.csv", "--json"], "imu-preint"),
         (
             &[
@@ -60,4 +60,101 @@ fn bad_arguments_are_usage_errors() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("simplex"));
     let out = slam(&["frobnicate"]);
     assert_eq!(out.status.code(), Some(2));
+}
+
+/// A small planar loop with a landmark, written to a fresh temporary folder.
+fn temp_graph(name: &str, text: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("slam-cli-test-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let path = dir.join(format!("{name}.g2o"));
+    std::fs::write(&path, text).expect("write");
+    path
+}
+
+const SQUARE: &str = "\
+VERTEX_SE2 0 0 0 0
+VERTEX_SE2 1 1.1 0.1 1.5
+VERTEX_SE2 2 0.9 1.2 3.0
+VERTEX_SE2 3 -0.1 0.9 -1.6
+VERTEX_XY 10 0.4 0.6
+EDGE_SE2 0 1 1 0 1.5707963 100 0 0 100 0 400
+EDGE_SE2 1 2 1 0 1.5707963 100 0 0 100 0 400
+EDGE_SE2 2 3 1 0 1.5707963 100 0 0 100 0 400
+EDGE_SE2 3 0 1 0 1.5707963 100 0 0 100 0 400
+EDGE_SE2_XY 0 10 0.5 0.5 50 0 50
+EDGE_SE2_XY 2 10 0.5 0.5 50 0 50
+";
+
+#[test]
+fn optimize_prints_the_contract_keys_and_writes_the_graph() {
+    let input = temp_graph("square", SQUARE);
+    let out_path = input.with_file_name("square-opt.g2o");
+    for solver in ["lm", "gn", "dogleg"] {
+        let out = slam(&[
+            "optimize",
+            input.to_str().unwrap(),
+            "--out",
+            out_path.to_str().unwrap(),
+            "--solver",
+            solver,
+            "--json",
+        ]);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let stdout = String::from_utf8(out.stdout).expect("utf-8");
+        assert_eq!(stdout.lines().count(), 1, "exactly one JSON object on stdout");
+        let v: serde_json::Value = serde_json::from_str(&stdout).expect("JSON");
+        for key in [
+            "vertices",
+            "edges",
+            "landmarks",
+            "initial_cost",
+            "final_cost",
+            "chi2",
+            "iterations",
+            "optimize_s",
+            "converged",
+            "certified",
+        ] {
+            assert!(v.get(key).is_some(), "{key} missing in {v}");
+        }
+        assert_eq!(v["vertices"], 4);
+        assert_eq!(v["landmarks"], 1);
+        assert_eq!(v["edges"], 6);
+        assert!(v["certified"].is_null());
+        let (c0, c1) = (v["initial_cost"].as_f64().unwrap(), v["final_cost"].as_f64().unwrap());
+        assert!(c1 < c0 && c1 < 1e-3, "{solver}: {c0} -> {c1}");
+        assert!((v["chi2"].as_f64().unwrap() - 2.0 * c1).abs() <= 1e-15);
+        // The written graph reads back and is already optimal.
+        let again = slam(&["optimize", out_path.to_str().unwrap(), "--json"]);
+        let w: serde_json::Value = serde_json::from_slice(&again.stdout).expect("JSON");
+        assert!((w["initial_cost"].as_f64().unwrap() - c1).abs() <= 1e-9 * (1.0 + c1));
+    }
+    for init in ["file", "odometry", "chordal"] {
+        let out = slam(&["optimize", input.to_str().unwrap(), "--init", init, "--json"]);
+        assert!(out.status.success(), "{init}: {}", String::from_utf8_lossy(&out.stderr));
+    }
+}
+
+#[test]
+fn optimize_reports_malformed_input_with_its_line() {
+    let bad = temp_graph(
+        "bad",
+        "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\nEDGE_SE2 0 1 1 0 0 1 0 0 1 0 nan\n",
+    );
+    let out = slam(&["optimize", bad.to_str().unwrap(), "--json"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(out.stdout.is_empty());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("line 3"), "{err}");
+    let not_pd = temp_graph(
+        "notpd",
+        "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\nEDGE_SE2 0 1 1 0 0 1 0 0 1 0 -1\n",
+    );
+    let out = slam(&["optimize", not_pd.to_str().unwrap(), "--json"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("line 3"));
+    let out = slam(&["optimize", not_pd.to_str().unwrap(), "--repair-information", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert_eq!(v["pd_repairs"], 1);
 }
