@@ -76,7 +76,8 @@ fn noise_free_graphs_are_recovered_by_every_method() {
         let (g, mut v) = graph3(&truth, 0.0, 0.1, 1);
         let report = optimizer(method).run(&g, &mut v).unwrap();
         assert!(report.converged(), "{method:?}: {:?}", report.termination);
-        assert!(report.final_cost < 1e-18, "{method:?}: {}", report.final_cost);
+        // Stops once the predicted decrease is below the absolute tolerance (1e-12).
+        assert!(report.final_cost < 1e-12, "{method:?}: {}", report.final_cost);
         assert!(max_error(&v, &truth) < 1e-9, "{method:?}: {}", max_error(&v, &truth));
         assert!(report.initial_cost > 1.0);
     }
