@@ -95,6 +95,13 @@ pub struct IterationInfo {
     pub rejected: usize,
 }
 
+impl IterationInfo {
+    /// An iteration that ended without a step (converged, or no trial decreased the cost).
+    fn no_step(cost: f64, gradient_norm: f64, damping: f64, rejected: usize) -> Self {
+        Self { cost, gradient_norm, step_norm: 0.0, damping, rejected }
+    }
+}
+
 /// What an optimisation did.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Report {
@@ -409,13 +416,7 @@ impl<'a> Engine<'a> {
             cost = self.linearize(values)?;
             let gnorm = self.gradient_norm();
             let stop = |termination, lambda, mut log: Vec<IterationInfo>| {
-                log.push(IterationInfo {
-                    cost,
-                    gradient_norm: gnorm,
-                    step_norm: 0.0,
-                    damping: lambda,
-                    rejected: 0,
-                });
+                log.push(IterationInfo::no_step(cost, gnorm, lambda, 0));
                 Outcome { cost, termination, log }
             };
             if gnorm < self.options.gradient_tolerance {
@@ -478,13 +479,7 @@ impl<'a> Engine<'a> {
             };
             match accepted {
                 None => {
-                    log.push(IterationInfo {
-                        cost,
-                        gradient_norm: gnorm,
-                        step_norm: 0.0,
-                        damping: lambda,
-                        rejected,
-                    });
+                    log.push(IterationInfo::no_step(cost, gnorm, lambda, rejected));
                     return Ok(Outcome { cost, termination: Termination::NoDecrease, log });
                 }
                 Some((trial, new_cost, step_norm, used)) => {
@@ -519,13 +514,7 @@ impl<'a> Engine<'a> {
             cost = self.linearize(values)?;
             let gnorm = self.gradient_norm();
             if gnorm < self.options.gradient_tolerance {
-                log.push(IterationInfo {
-                    cost,
-                    gradient_norm: gnorm,
-                    step_norm: 0.0,
-                    damping: 0.0,
-                    rejected: 0,
-                });
+                log.push(IterationInfo::no_step(cost, gnorm, 0.0, 0));
                 return Ok(Outcome { cost, termination: Termination::Gradient, log });
             }
             let delta =
@@ -565,13 +554,7 @@ impl<'a> Engine<'a> {
             cost = self.linearize(values)?;
             let gnorm = self.gradient_norm();
             if gnorm < self.options.gradient_tolerance {
-                log.push(IterationInfo {
-                    cost,
-                    gradient_norm: gnorm,
-                    step_norm: 0.0,
-                    damping: radius,
-                    rejected: 0,
-                });
+                log.push(IterationInfo::no_step(cost, gnorm, radius, 0));
                 return Ok(Outcome { cost, termination: Termination::Gradient, log });
             }
             let gn = self.solve(solver, 0.0)?.ok_or(PgoError::NotPositiveDefinite { iteration })?;
@@ -617,13 +600,7 @@ impl<'a> Engine<'a> {
             };
             match accepted {
                 None => {
-                    log.push(IterationInfo {
-                        cost,
-                        gradient_norm: gnorm,
-                        step_norm: 0.0,
-                        damping: radius,
-                        rejected,
-                    });
+                    log.push(IterationInfo::no_step(cost, gnorm, radius, rejected));
                     return Ok(Outcome { cost, termination: Termination::NoDecrease, log });
                 }
                 Some((trial, new_cost, step_norm)) => {
