@@ -36,15 +36,16 @@ pub enum Method {
     Dogleg,
 }
 
-/// Options of [`Optimizer`]. The defaults converge tightly (to the digits GTSAM's defaults
-/// reach and beyond) within 100 iterations.
+/// Options of [`Optimizer`]. The defaults converge more tightly than GTSAM's (relative
+/// decrease 1e-7 against 1e-5) within 100 iterations.
 #[derive(Clone, Debug, PartialEq)]
 pub struct OptimizerOptions {
     /// The nonlinear solver.
     pub method: Method,
     /// Iteration limit (an iteration is one linearisation; LM's rejected trials do not count).
     pub max_iterations: usize,
-    /// Stop when an accepted step decreases the cost by less than this fraction of it.
+    /// Stop when an accepted step decreases the cost by less than this fraction of it, or (LM)
+    /// when the decrease predicted for the next step is (GTSAM's default is 1e-5, Ceres' 1e-6).
     pub relative_decrease_tolerance: f64,
     /// Stop when an accepted step decreases the cost by less than this.
     pub absolute_decrease_tolerance: f64,
@@ -69,7 +70,7 @@ impl Default for OptimizerOptions {
         Self {
             method: Method::LevenbergMarquardt,
             max_iterations: 100,
-            relative_decrease_tolerance: 1e-10,
+            relative_decrease_tolerance: 1e-7,
             absolute_decrease_tolerance: 1e-12,
             gradient_tolerance: 1e-10,
             lm_tau: 1e-12,
@@ -151,9 +152,12 @@ struct FactorBuffers {
     jacobians: Vec<DMatrix<f64>>,
     /// `½ ρ(s)` at the linearisation point.
     cost: f64,
-    /// Scratch for whitening, as large as the largest Jacobian block.
-    scratch: DMatrix<f64>,
-    scratch_residual: DVector<f64>,
+    /// The factor's blocks of `H`, `J_pᵀ J_q` for each of its [`structure::BlockTarget`]s in
+    /// order, column by column (diagonal blocks: upper triangle only); computed in the parallel
+    /// phase so that assembly only adds.
+    products: Vec<f64>,
+    /// The factor's contributions `J_pᵀ r` to `g`, for each free slot in order.
+    gradient: Vec<f64>,
 }
 
 impl Optimizer {
@@ -250,8 +254,8 @@ impl<'a> Engine<'a> {
                 residual: DVector::zeros(f.residual_dim()),
                 jacobians: Vec::new(),
                 cost: 0.0,
-                scratch: DMatrix::zeros(0, 0),
-                scratch_residual: DVector::zeros(f.residual_dim()),
+                products: Vec::new(),
+                gradient: Vec::new(),
             })
             .collect();
         Ok(Self {
@@ -291,17 +295,23 @@ impl<'a> Engine<'a> {
     /// Linearises every factor at `values` and assembles `H` and `g`; returns the cost there.
     fn linearize(&mut self, values: &Values) -> Result<f64, PgoError> {
         let factors = self.graph.factors();
+        let s = self.structure;
+        let work = |fi: usize, f: &dyn slam_core::Factor, buf: &mut FactorBuffers| {
+            linearize_one(f, values, buf, &s.targets[fi], &s.slots[fi])
+        };
         let results: Vec<Result<(), FactorError>> = if self.options.parallel {
             factors
                 .par_iter()
                 .zip(self.buffers.par_iter_mut())
-                .map(|(f, buf)| linearize_one(f.as_ref(), values, buf))
+                .enumerate()
+                .map(|(fi, (f, buf))| work(fi, f.as_ref(), buf))
                 .collect()
         } else {
             factors
                 .iter()
                 .zip(self.buffers.iter_mut())
-                .map(|(f, buf)| linearize_one(f.as_ref(), values, buf))
+                .enumerate()
+                .map(|(fi, (f, buf))| work(fi, f.as_ref(), buf))
                 .collect()
         };
         for r in results {
@@ -309,29 +319,36 @@ impl<'a> Engine<'a> {
         }
         self.hessian.iter_mut().for_each(|v| *v = 0.0);
         self.gradient.iter_mut().for_each(|v| *v = 0.0);
-        let s = self.structure;
         let mut cost = 0.0;
         for (fi, buf) in self.buffers.iter().enumerate() {
             cost += buf.cost;
+            let mut k = 0;
             for t in &s.targets[fi] {
-                let jr = &buf.jacobians[t.row_slot];
-                let jc = &buf.jacobians[t.col_slot];
-                for j in 0..jc.ncols() {
+                let cols = buf.jacobians[t.col_slot].ncols();
+                let rows = buf.jacobians[t.row_slot].ncols();
+                for j in 0..cols {
                     let base = s.col_starts[t.start + j];
-                    let height = if t.diagonal { j + 1 } else { jr.ncols() };
-                    let col = jc.column(j);
-                    for i in 0..height {
-                        self.hessian[base + i] += jr.column(i).dot(&col);
+                    let height = if t.diagonal { j + 1 } else { rows };
+                    for (h, p) in self.hessian[base..base + height]
+                        .iter_mut()
+                        .zip(&buf.products[k..k + height])
+                    {
+                        *h += p;
                     }
+                    k += height;
                 }
             }
+            let mut k = 0;
             for (slot, var) in s.slots[fi].iter().enumerate() {
                 if let Some(v) = var {
                     let off = s.offsets[*v];
-                    let jac = &buf.jacobians[slot];
-                    for i in 0..jac.ncols() {
-                        self.gradient[off + i] += jac.column(i).dot(&buf.residual);
+                    let d = buf.jacobians[slot].ncols();
+                    for (g, p) in
+                        self.gradient[off..off + d].iter_mut().zip(&buf.gradient[k..k + d])
+                    {
+                        *g += p;
                     }
+                    k += d;
                 }
             }
         }
@@ -412,6 +429,7 @@ impl<'a> Engine<'a> {
         let mut nu = 2.0;
         // λ of the factorisation still held by `solver`, when it produced the last accepted step.
         let mut held: Option<f64> = None;
+        let mut last_relative_decrease = f64::INFINITY;
         for _ in 0..self.options.max_iterations {
             cost = self.linearize(values)?;
             let gnorm = self.gradient_norm();
@@ -429,9 +447,12 @@ impl<'a> Engine<'a> {
             }
             // Convergence without another factorisation: the decrease a Gauss–Newton step would
             // bring, ½ gᵀ (H + λI)⁻¹ g, estimated with the previous (nearly equal) factorisation.
-            // Only trusted when that factorisation was barely damped.
+            // Only trusted when that factorisation was barely damped, and only tried once the
+            // last step's decrease was small (otherwise the next one cannot be negligible and the
+            // solve would be wasted).
             if let Some(held_lambda) = held
                 && held_lambda <= 1e-6 * max_diag
+                && last_relative_decrease < NEAR_CONVERGENCE
             {
                 let mut delta: Vec<f64> = self.gradient.iter().map(|g| -g).collect();
                 solver.solve_in_place(&mut delta)?;
@@ -493,6 +514,7 @@ impl<'a> Engine<'a> {
                     });
                     let old = cost;
                     cost = new_cost;
+                    last_relative_decrease = (old - new_cost) / old;
                     if let Some(t) = self.converged(old, new_cost) {
                         return Ok(Outcome { cost, termination: t, log });
                     }
@@ -624,6 +646,10 @@ impl<'a> Engine<'a> {
     }
 }
 
+/// LM tries the predicted-decrease stopping test only after a step that decreased the cost by
+/// less than this fraction.
+const NEAR_CONVERGENCE: f64 = 1e-4;
+
 /// Residual dimension that the per-thread scratch of the cost evaluation starts with (grown on
 /// demand).
 const MAX_RESIDUAL: usize = 16;
@@ -661,12 +687,36 @@ fn factor_cost(
     Ok(0.5 * f.robust_kernel().rho(s))
 }
 
+/// `Σ aᵢ bᵢ`.
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// Replaces each column `x` of the column-major `m × n` array `data` by `scale · W x`, for the
+/// upper-triangular `W` of a noise model (its [`slam_core::graph::NoiseModel`] invariant), in
+/// place: row `i` of `W x` reads only rows `k ≥ i` of `x`, which are not yet overwritten.
+fn whiten_columns(w: &DMatrix<f64>, data: &mut [f64], m: usize, scale: f64) {
+    let w = w.as_slice();
+    for col in data.chunks_exact_mut(m) {
+        for i in 0..m {
+            let mut acc = 0.0;
+            for k in i..m {
+                acc += w[k * m + i] * col[k];
+            }
+            col[i] = acc * scale;
+        }
+    }
+}
+
 /// Evaluates one factor with Jacobians into `buf`, whitened by `W` and scaled by `√w` of the
-/// robust kernel, and records its cost `½ ρ(s)`. Allocates only on the first call.
+/// robust kernel, records its cost `½ ρ(s)`, and forms its products `J_pᵀ J_q` for `targets`
+/// and `J_pᵀ r` for the free `slots`. Allocates only on the first call.
 fn linearize_one(
     f: &dyn slam_core::Factor,
     values: &Values,
     buf: &mut FactorBuffers,
+    targets: &[structure::BlockTarget],
+    slots: &[Option<usize>],
 ) -> Result<(), FactorError> {
     let m = f.residual_dim();
     if buf.jacobians.len() != f.keys().len() {
@@ -675,8 +725,6 @@ fn linearize_one(
             .iter()
             .map(|k| values.dim(*k).map(|d| DMatrix::zeros(m, d)))
             .collect::<Result<_, _>>()?;
-        let widest = buf.jacobians.iter().map(|j| j.ncols()).max().unwrap_or(0);
-        buf.scratch = DMatrix::zeros(m, widest);
     }
     {
         let mut views: Vec<nalgebra::DMatrixViewMut<'_, f64>> =
@@ -684,23 +732,35 @@ fn linearize_one(
         f.evaluate(values, buf.residual.as_view_mut(), Some(&mut views))?;
     }
     let w = f.noise_model().sqrt_information();
-    buf.scratch_residual.gemv(1.0, w, &buf.residual, 0.0);
-    let s = buf.scratch_residual.norm_squared();
+    whiten_columns(w, buf.residual.as_mut_slice(), m, 1.0);
+    let s = buf.residual.norm_squared();
     if !s.is_finite() {
         return Err(FactorError::NonFinite { keys: f.keys().to_vec() });
     }
     let kernel = f.robust_kernel();
     buf.cost = 0.5 * kernel.rho(s);
     let scale = if kernel.is_none() { 1.0 } else { kernel.weight(s).sqrt() };
-    buf.residual.copy_from(&buf.scratch_residual);
     if scale != 1.0 {
         buf.residual *= scale;
     }
     for j in &mut buf.jacobians {
-        let d = j.ncols();
-        let mut out = buf.scratch.columns_mut(0, d);
-        out.gemm(scale, w, &*j, 0.0);
-        j.copy_from(&out);
+        whiten_columns(w, j.as_mut_slice(), m, scale);
+    }
+    buf.products.clear();
+    for t in targets {
+        let a = buf.jacobians[t.row_slot].as_slice();
+        let b = buf.jacobians[t.col_slot].as_slice();
+        for (j, bj) in b.chunks_exact(m).enumerate() {
+            let height = if t.diagonal { j + 1 } else { a.len() / m };
+            buf.products.extend(a.chunks_exact(m).take(height).map(|ai| dot(ai, bj)));
+        }
+    }
+    buf.gradient.clear();
+    for (slot, var) in slots.iter().enumerate() {
+        if var.is_some() {
+            let r = buf.residual.as_slice();
+            buf.gradient.extend(buf.jacobians[slot].as_slice().chunks_exact(m).map(|c| dot(c, r)));
+        }
     }
     Ok(())
 }
