@@ -2,6 +2,7 @@
 #![warn(missing_docs)]
 
 pub mod chordal;
+pub mod eigen;
 pub mod error;
 pub mod factors;
 pub mod g2o;
