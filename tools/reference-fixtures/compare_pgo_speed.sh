@@ -7,14 +7,16 @@
 # needs .venv-reference (bash ../shared/tools/reference/setup.sh .venv-reference) and
 # $SLAM_DATA (default ../shared/datasets). Prints a Markdown table: file, our optimize_s
 # (median of RUNS after a warm-up, `cargo xtask bench pgo`), GTSAM's (median of RUNS,
-# pgo_gtsam.py), and the ratio.
+# pgo_gtsam.py), and the ratio; then our time without the structure analysis (block pattern,
+# AMD ordering, symbolic factorisation: `analysis_s`), since GTSAM's optimize_s excludes its
+# COLAMD ordering (computed in the optimiser's constructor), and that ratio.
 set -euo pipefail
 RUNS=${1:-5}
 DATA=${SLAM_DATA:-../shared/datasets}
 PY=.venv-reference/bin/python
 OURS=$(cargo xtask bench pgo --json --runs "$RUNS" | tail -n 1)
-echo "| file | pgo-core optimize_s | GTSAM LM optimize_s | ratio | pgo-core final cost | GTSAM final cost |"
-echo "|---|---:|---:|---:|---:|---:|"
+echo "| file | pgo-core optimize_s | GTSAM LM optimize_s | ratio | pgo-core without analysis | ratio | pgo-core final cost | GTSAM final cost |"
+echo "|---|---:|---:|---:|---:|---:|---:|---:|"
 for f in 2d/M3500 2d/intel 3d/sphere2500 3d/parking-garage 3d/torus3D; do
   G=$("$PY" ../shared/tools/reference/pgo_gtsam.py "$DATA/g2o/$f.g2o" --optimizer lm --repeat "$RUNS")
   name=$(basename "$f")
@@ -25,6 +27,7 @@ o = next(x for x in ours["files"] if x["file"] == name)
 lm = g["results"]["lm"]
 gs = lm["optimize_s"]
 gc = lm["final_error_edges"]
-print(f"| {name} | {o['optimize_s']:.4f} | {gs:.4f} | {o['optimize_s']/gs:.3f} | {o['final_cost']:.10g} | {gc:.10g} |")
+net = o["optimize_s"] - o["analysis_s"]
+print(f"| {name} | {o['optimize_s']:.4f} | {gs:.4f} | {o['optimize_s']/gs:.3f} | {net:.4f} | {net/gs:.3f} | {o['final_cost']:.10g} | {gc:.10g} |")
 PYEOF
 done

@@ -55,7 +55,7 @@ fn run_file(path: &Path) -> Result<String, String> {
     Ok(format!(
         "{{\"file\": \"{name}\", \"vertices\": {}, \"edges\": {}, \"initial_guess\": \"{}\", \
          \"initial_cost\": {:e}, \"final_cost\": {:e}, \"iterations\": {}, \"converged\": {}, \
-         \"optimize_s\": {optimize_s:.6}, \"peak_rss_mb\": {:.1}}}",
+         \"optimize_s\": {optimize_s:.6}, \"analysis_s\": {:.6}, \"peak_rss_mb\": {:.1}}}",
         g.vertices.len(),
         g.edges.len(),
         guess_name(&guess),
@@ -63,6 +63,7 @@ fn run_file(path: &Path) -> Result<String, String> {
         report.final_cost,
         report.iterations,
         report.converged(),
+        report.analysis_s,
         peak_rss_mb()
     ))
 }

@@ -124,6 +124,10 @@ pub struct Report {
     pub hessian_nnz: usize,
     /// Stored entries of the Cholesky factor (fill-in after AMD ordering).
     pub factor_nnz: usize,
+    /// Seconds spent on the structure analysis (block pattern, AMD ordering, symbolic
+    /// factorisation), which a re-run on the same graph structure could reuse; included in
+    /// the total time of [`Optimizer::run`].
+    pub analysis_s: f64,
 }
 
 impl Report {
@@ -173,11 +177,13 @@ impl Optimizer {
 
     /// Minimises the cost of `graph` over the free variables of `values`, in place.
     pub fn run(&self, graph: &FactorGraph, values: &mut Values) -> Result<Report, PgoError> {
+        let start = std::time::Instant::now();
         let structure = Structure::new(graph, values, &self.fixed)?;
         if structure.n == 0 {
             return Err(PgoError::NothingToOptimize);
         }
         let mut solver = SparseCholesky::new(&structure)?;
+        let analysis_s = start.elapsed().as_secs_f64();
         let mut engine = Engine::new(graph, &structure, &self.options)?;
         let initial_cost = engine.cost(values)?;
         if !initial_cost.is_finite() {
@@ -200,6 +206,7 @@ impl Optimizer {
             dimension: structure.n,
             hessian_nnz: structure.nnz(),
             factor_nnz: solver.factor_nnz(),
+            analysis_s,
         })
     }
 }
