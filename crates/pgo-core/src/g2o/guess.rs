@@ -3,7 +3,7 @@
 use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
 
 use nalgebra::Point2;
-use slam_core::{LieGroup, Se2, Se3};
+use slam_core::LieGroup;
 
 use super::error::{G2oError, G2oErrorKind};
 use super::types::{Dimension, EdgeKind, G2oGraph, Vertex};
@@ -60,6 +60,25 @@ impl<P: Clone> Propagation<'_, P> {
             id = next;
         }
     }
+}
+
+/// Fills the missing pose vertices of `graph` (poses of type `P`, read from and written to
+/// vertices by `as_pose` and `wrap`, measured by the edges `edge` selects) by [`propagate`];
+/// returns how many came from the chain and from the tree, or `(unreachable id, root)`.
+fn fill_poses<const N: usize, P: LieGroup<N> + Copy>(
+    graph: &mut G2oGraph,
+    pose_ids: &[u32],
+    as_pose: fn(&Vertex) -> Option<&P>,
+    wrap: fn(P) -> Vertex,
+    edge: fn(&EdgeKind) -> Option<PoseEdge<P>>,
+) -> Result<(usize, usize), (u32, u32)> {
+    let known = graph.vertices.iter().filter_map(|(&id, v)| as_pose(v).map(|p| (id, *p))).collect();
+    let edges: Vec<PoseEdge<P>> = graph.edges.iter().filter_map(|e| edge(&e.kind)).collect();
+    let done = propagate(known, pose_ids, &edges)?;
+    for (id, pose) in done.poses {
+        graph.vertices.entry(id).or_insert(wrap(pose));
+    }
+    Ok((done.n_odometry, done.n_tree))
 }
 
 /// The result of [`propagate`]: every pose, and how many came from the chain and the tree.
@@ -175,56 +194,27 @@ pub fn complete_initial_guess(graph: &mut G2oGraph) -> Result<InitialGuess, G2oE
         G2oError::new(line, G2oErrorKind::Unreachable { id, root })
     };
     if report.poses_from_file < pose_ids.len() {
-        match graph.dimension {
+        let done = match graph.dimension {
             Dimension::Two => {
-                let known = graph
-                    .vertices
-                    .iter()
-                    .filter_map(|(&id, v)| v.as_se2().map(|p| (id, *p)))
-                    .collect();
-                let edges: Vec<PoseEdge<Se2>> = graph
-                    .edges
-                    .iter()
-                    .filter_map(|e| match e.kind {
-                        EdgeKind::Se2 { from, to, measurement, .. } => {
-                            Some(PoseEdge { from, to, measurement })
-                        }
-                        _ => None,
-                    })
-                    .collect();
-                let done =
-                    propagate(known, &pose_ids, &edges).map_err(|e| unreachable(graph, e))?;
-                for (id, pose) in done.poses {
-                    graph.vertices.entry(id).or_insert(Vertex::Se2(pose));
-                }
-                report.poses_from_odometry = done.n_odometry;
-                report.poses_from_spanning_tree = done.n_tree;
+                fill_poses(graph, &pose_ids, Vertex::as_se2, Vertex::Se2, |k| match *k {
+                    EdgeKind::Se2 { from, to, measurement, .. } => {
+                        Some(PoseEdge { from, to, measurement })
+                    }
+                    _ => None,
+                })
             }
             Dimension::Three => {
-                let known = graph
-                    .vertices
-                    .iter()
-                    .filter_map(|(&id, v)| v.as_se3().map(|p| (id, *p)))
-                    .collect();
-                let edges: Vec<PoseEdge<Se3>> = graph
-                    .edges
-                    .iter()
-                    .filter_map(|e| match e.kind {
-                        EdgeKind::Se3 { from, to, measurement, .. } => {
-                            Some(PoseEdge { from, to, measurement })
-                        }
-                        _ => None,
-                    })
-                    .collect();
-                let done =
-                    propagate(known, &pose_ids, &edges).map_err(|e| unreachable(graph, e))?;
-                for (id, pose) in done.poses {
-                    graph.vertices.entry(id).or_insert(Vertex::Se3(pose));
-                }
-                report.poses_from_odometry = done.n_odometry;
-                report.poses_from_spanning_tree = done.n_tree;
+                fill_poses(graph, &pose_ids, Vertex::as_se3, Vertex::Se3, |k| match *k {
+                    EdgeKind::Se3 { from, to, measurement, .. } => {
+                        Some(PoseEdge { from, to, measurement })
+                    }
+                    _ => None,
+                })
             }
-        }
+        };
+        let (n_odometry, n_tree) = done.map_err(|e| unreachable(graph, e))?;
+        report.poses_from_odometry = n_odometry;
+        report.poses_from_spanning_tree = n_tree;
     }
     // Landmarks from their first observation; every pose has a value by now.
     let mut landmarks = Vec::new();
