@@ -352,3 +352,32 @@ fn a_wrong_jacobian_is_caught() {
     let err = check_factor_jacobians(&f, &values, 1e-6, 1e-6).unwrap_err();
     assert!(err.contains("∂r/∂x1"), "{err}");
 }
+
+#[test]
+fn assign_copies_in_place_or_clones_when_shapes_differ() {
+    let a = Key::<Se2>::new(b'x', 0);
+    let b = Key::<Vector3<f64>>::new(b'l', 1);
+    let mut src = Values::new();
+    src.insert(a, Se2::new(1.0, 2.0, 0.3)).unwrap();
+    src.insert(b, Vector3::new(4.0, 5.0, 6.0)).unwrap();
+    // Same keys and types: copied in place.
+    let mut dst = src.clone();
+    dst.retract(a.id(), &[0.5, 0.5, 0.5]).unwrap();
+    dst.update(b, Vector3::zeros()).unwrap();
+    dst.assign(&src);
+    assert_eq!(dst.get(a).unwrap(), src.get(a).unwrap());
+    assert_eq!(dst.get(b).unwrap(), src.get(b).unwrap());
+    // Same keys, another type under one of them: that entry is replaced.
+    let mut other_type = Values::new();
+    other_type.insert(Key::<Se3>::new(b'x', 0), Se3::identity()).unwrap();
+    other_type.insert(b, Vector3::zeros()).unwrap();
+    other_type.assign(&src);
+    assert_eq!(other_type.get(a).unwrap(), src.get(a).unwrap());
+    // Other keys: becomes a clone.
+    let mut fewer = Values::new();
+    fewer.insert(Key::<Se2>::new(b'x', 7), Se2::identity()).unwrap();
+    fewer.assign(&src);
+    assert_eq!(fewer.len(), 2);
+    assert!(!fewer.contains(Key::<Se2>::new(b'x', 7).id()));
+    assert_eq!(fewer.get(b).unwrap(), src.get(b).unwrap());
+}

@@ -99,6 +99,22 @@ impl Values {
     pub fn iter(&self) -> impl Iterator<Item = (KeyId, &dyn DynVariable)> + '_ {
         self.map.iter().map(|(k, v)| (*k, v.as_ref()))
     }
+    /// Makes `self` equal to `other`. When both hold the same keys with the same types (the
+    /// case of an optimiser's trial estimate), the variables are copied in place without
+    /// allocating; otherwise `self` becomes a clone of `other`.
+    pub fn assign(&mut self, other: &Values) {
+        let same_shape = self.map.len() == other.map.len()
+            && self.map.keys().zip(other.map.keys()).all(|(a, b)| a == b);
+        if same_shape {
+            for (dst, src) in self.map.values_mut().zip(other.map.values()) {
+                if !dst.assign_from(src.as_ref()) {
+                    *dst = src.clone_boxed();
+                }
+            }
+        } else {
+            *self = other.clone();
+        }
+    }
     /// Retracts one variable in place by `delta` (of the variable's dimension).
     pub fn retract(&mut self, key: KeyId, delta: &[f64]) -> Result<(), ValuesError> {
         let v = self.map.get_mut(&key).ok_or(ValuesError::Missing { key })?;

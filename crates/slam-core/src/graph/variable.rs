@@ -42,6 +42,9 @@ pub trait DynVariable: Debug + Send + Sync {
     fn local_dyn(&self, other: &dyn DynVariable, out: &mut [f64]) -> bool;
     /// A boxed copy.
     fn clone_boxed(&self) -> Box<dyn DynVariable>;
+    /// Overwrites `self` with `other` without allocating; `false` (and `self` unchanged) when
+    /// `other` has another type.
+    fn assign_from(&mut self, other: &dyn DynVariable) -> bool;
     /// For downcasting to the concrete type.
     fn as_any(&self) -> &dyn Any;
     /// For downcasting to the concrete type.
@@ -69,6 +72,15 @@ impl<V: Variable> DynVariable for V {
     }
     fn clone_boxed(&self) -> Box<dyn DynVariable> {
         Box::new(self.clone())
+    }
+    fn assign_from(&mut self, other: &dyn DynVariable) -> bool {
+        match other.as_any().downcast_ref::<V>() {
+            Some(o) => {
+                self.clone_from(o);
+                true
+            }
+            None => false,
+        }
     }
     fn as_any(&self) -> &dyn Any {
         self
