@@ -34,15 +34,16 @@ fn run(path: &str) -> Result<(), Box<dyn std::error::Error>> {
     let start = std::time::Instant::now();
     let report = optimizer.run(&problem.graph, &mut problem.values)?;
     let seconds = start.elapsed().as_secs_f64();
-    println!("iter  cost                 |g|inf      |step|      damping     rejected");
+    println!("iter  cost                 |g|inf      |step|      length  damping     rejected");
     println!("   0  {:<20.12e}", report.initial_cost);
     for (i, it) in report.log.iter().enumerate() {
         println!(
-            "{:4}  {:<20.12e} {:<11.3e} {:<11.3e} {:<11.3e} {}",
+            "{:4}  {:<20.12e} {:<11.3e} {:<11.3e} {:<7.3} {:<11.3e} {}",
             i + 1,
             it.cost,
             it.gradient_norm,
             it.step_norm,
+            it.step_length,
             it.damping,
             it.rejected
         );

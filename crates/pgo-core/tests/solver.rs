@@ -1,6 +1,7 @@
 //! The optimiser on synthetic graphs with known truth: noise-free graphs are recovered,
 //! solutions move rigidly with the initial guess (gauge invariance), LM never accepts a step
-//! that raises the cost, results do not depend on the thread count, and bad problems are errors.
+//! that raises the cost (with or without its step extension), results do not depend on the
+//! thread count, and bad problems are errors.
 
 use nalgebra::{DMatrix, Vector2, Vector6};
 use pgo_core::{
@@ -254,4 +255,59 @@ fn bad_problems_are_errors() {
         .unwrap_err();
     assert!(matches!(e, PgoError::NotPositiveDefinite { .. }), "{e}");
     assert!(e.to_string().contains("gauge"));
+}
+
+/// A cylinder-like mesh: a helix with odometry edges and edges to the pose one turn (21 poses)
+/// later, measurements perturbed by `noise`, and the initial guess composed from the measured
+/// odometry (dead reckoning), so the drift shows up in the loop edges as in torus3D.
+fn cylinder(n: usize, noise: f64, seed: u64) -> (FactorGraph, Values) {
+    let truth = helix(n);
+    let mut r = rng(seed);
+    let mut twist = |s: f64| Vector6::from_fn(|_, _| r.random_range(-s..s));
+    let mut g = FactorGraph::new();
+    let key = |i: usize| Key::<Se3>::new(b'x', i as u32);
+    let mut v = Values::new();
+    v.insert(key(0), truth[0]).unwrap();
+    let mut pose = truth[0];
+    for i in 0..n {
+        for j in [i + 1, i + 21] {
+            if j < n {
+                let z = truth[i].between(&truth[j]).compose(&Se3::exp(&twist(noise)));
+                if j == i + 1 {
+                    pose = pose.compose(&z);
+                    v.insert(key(j), pose).unwrap();
+                }
+                g.add(BetweenFactor::new(key(i), key(j), z, info6()).unwrap());
+            }
+        }
+    }
+    (g, v)
+}
+
+#[test]
+fn lm_step_extension_only_lowers_the_cost_and_can_be_turned_off() {
+    // Large noise and a dead-reckoned guess: the case where the Gauss–Newton model
+    // overestimates the curvature along some steps and LM extends them.
+    let (g, v0) = cylinder(400, 0.3, 101);
+    let run = |extension: bool| {
+        let mut v = v0.clone();
+        let opt =
+            Optimizer::new(OptimizerOptions { lm_step_extension: extension, ..Default::default() })
+                .with_fixed([Key::<Se3>::new(b'x', 0).id()]);
+        let report = opt.run(&g, &mut v).unwrap();
+        let mut prev = report.initial_cost;
+        for it in &report.log {
+            assert!(it.cost <= prev, "extension {extension}: cost rose from {prev} to {}", it.cost);
+            prev = it.cost;
+        }
+        assert!((g.cost(&v).unwrap() - report.final_cost).abs() <= 1e-12 * report.final_cost);
+        report
+    };
+    let extended = run(true);
+    let plain = run(false);
+    assert!(extended.log.iter().any(|it| it.step_length > 1.0), "{:?}", extended.log);
+    assert!(plain.log.iter().all(|it| it.step_length == 1.0 || it.step_length == 0.0));
+    assert!(extended.iterations < plain.iterations);
+    let rel = (extended.final_cost - plain.final_cost).abs() / plain.final_cost;
+    assert!(rel < 1e-6, "{} vs {}", extended.final_cost, plain.final_cost);
 }

@@ -1,6 +1,7 @@
-//! Sparse Cholesky of the (damped) normal equations with faer: the fill-reducing ordering (AMD)
-//! and the symbolic factorisation are computed once per structure and reused for every
-//! numeric factorisation.
+//! Sparse Cholesky of the (damped) normal equations with faer: the symbolic factorisation is
+//! computed once per structure and reused for every numeric factorisation. The matrix arrives
+//! already in its fill-reducing order (module `structure`), lower triangle, which is what faer's
+//! supernodal factorisation reads without copying or permuting.
 //!
 //! Factorisation and solves run sequentially (`Par::Seq`) so results do not depend on the
 //! thread count.
@@ -28,7 +29,7 @@ pub(crate) struct SparseCholesky {
 }
 
 impl SparseCholesky {
-    /// Symbolic analysis of the upper-triangular pattern of `structure`.
+    /// Symbolic analysis of the lower-triangular pattern of `structure`.
     pub(crate) fn new(structure: &Structure) -> Result<Self, PgoError> {
         let n = structure.n;
         let pattern = SymbolicSparseColMat::new_checked(
@@ -38,10 +39,14 @@ impl SparseCholesky {
             None,
             structure.row_idx.clone(),
         );
+        // With the identity ordering faer's symbolic analysis reads its input as the upper
+        // triangle whatever `Side` says; the numeric factorisation then reads the lower one.
+        let (upper_ptr, upper_idx) = transpose_pattern(n, &structure.col_ptr, &structure.row_idx);
+        let upper = SymbolicSparseColMat::new_checked(n, n, upper_ptr, None, upper_idx);
         let symbolic = factorize_symbolic_cholesky(
-            pattern.as_ref(),
+            upper.as_ref(),
             Side::Upper,
-            SymmetricOrdering::Amd,
+            SymmetricOrdering::Identity,
             // Pose graphs have dense 3×3 or 6×6 blocks: the supernodal factorisation is 2–3×
             // faster than the simplicial one faer's heuristic picks for some of them
             // (parking-garage: 7 ms against 17 ms per factorisation).
@@ -66,14 +71,14 @@ impl SparseCholesky {
         self.symbolic.len_val()
     }
 
-    /// Factorises the matrix with the structure's pattern and `values` (upper triangle).
+    /// Factorises the matrix with the structure's pattern and `values` (lower triangle).
     /// Returns `false` if it is not numerically positive definite.
     pub(crate) fn factorize(&mut self, values: &[f64]) -> bool {
         let a = SparseColMatRef::new(self.pattern.as_ref(), values);
         let result = self.symbolic.factorize_numeric_llt::<f64>(
             &mut self.l_values,
             a,
-            Side::Upper,
+            Side::Lower,
             LltRegularization::default(),
             Par::Seq,
             MemStack::new(&mut self.buffer),
@@ -94,4 +99,26 @@ impl SparseCholesky {
         llt.solve_in_place_with_conj(Conj::No, rhs, Par::Seq, MemStack::new(&mut self.buffer));
         Ok(())
     }
+}
+
+/// The CSC pattern of the transpose of the `n × n` CSC pattern `(col_ptr, row_idx)`, with
+/// sorted row indices.
+fn transpose_pattern(n: usize, col_ptr: &[usize], row_idx: &[usize]) -> (Vec<usize>, Vec<usize>) {
+    let mut counts = vec![0usize; n + 1];
+    for &r in row_idx {
+        counts[r + 1] += 1;
+    }
+    for i in 0..n {
+        counts[i + 1] += counts[i];
+    }
+    let t_ptr = counts.clone();
+    let mut next = counts;
+    let mut t_idx = vec![0usize; row_idx.len()];
+    for c in 0..n {
+        for &r in &row_idx[col_ptr[c]..col_ptr[c + 1]] {
+            t_idx[next[r]] = c;
+            next[r] += 1;
+        }
+    }
+    (t_ptr, t_idx)
 }

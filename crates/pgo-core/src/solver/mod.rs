@@ -13,7 +13,7 @@ mod structure;
 
 use std::collections::BTreeSet;
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DMatrixViewMut, DVector, DVectorViewMut};
 use rayon::prelude::*;
 use slam_core::FactorError;
 use slam_core::graph::{FactorGraph, KeyId, Values};
@@ -59,6 +59,13 @@ pub struct OptimizerOptions {
     pub lm_tau: f64,
     /// LM: rejected trials per iteration before giving up (g2o: 10).
     pub lm_max_rejections: usize,
+    /// LM: after a step that decreased the cost by more than 1.5 times the decrease the
+    /// quadratic model predicted, search further along the same ray `x ⊕ αδ` (α > 1, a few
+    /// cost evaluations and no factorisation, accepted only while the cost falls). Where the
+    /// Gauss–Newton model overestimates the curvature along `δ` (torus3D: gain ratio → 2),
+    /// plain LM converges linearly, one factorisation per 3.5 %; with the extension it takes a
+    /// fraction of the iterations. `false` gives g2o's LM step for step.
+    pub lm_step_extension: bool,
     /// Dogleg: initial trust-region radius (GTSAM's default 1).
     pub dogleg_initial_radius: f64,
     /// Linearise factors in parallel (results are identical either way).
@@ -75,6 +82,7 @@ impl Default for OptimizerOptions {
             gradient_tolerance: 1e-10,
             lm_tau: 1e-12,
             lm_max_rejections: 10,
+            lm_step_extension: true,
             dogleg_initial_radius: 1.0,
             parallel: true,
         }
@@ -88,8 +96,11 @@ pub struct IterationInfo {
     pub cost: f64,
     /// `‖g‖∞` at the linearisation point.
     pub gradient_norm: f64,
-    /// `‖δ‖₂` of the accepted step (0 if none).
+    /// `‖αδ‖₂` of the accepted step (0 if none).
     pub step_norm: f64,
+    /// `α`: the accepted step as a multiple of the solved one (1 unless LM extended the step
+    /// along its ray, see [`OptimizerOptions::lm_step_extension`]; 0 if no step).
+    pub step_length: f64,
     /// LM: λ used for the accepted step; dogleg: the trust-region radius; GN: 0.
     pub damping: f64,
     /// Trials rejected in this iteration (LM, dogleg).
@@ -99,7 +110,7 @@ pub struct IterationInfo {
 impl IterationInfo {
     /// An iteration that ended without a step (converged, or no trial decreased the cost).
     fn no_step(cost: f64, gradient_norm: f64, damping: f64, rejected: usize) -> Self {
-        Self { cost, gradient_norm, step_norm: 0.0, damping, rejected }
+        Self { cost, gradient_norm, step_norm: 0.0, step_length: 0.0, damping, rejected }
     }
 }
 
@@ -120,7 +131,7 @@ pub struct Report {
     pub free_variables: usize,
     /// Total tangent dimension of the free variables.
     pub dimension: usize,
-    /// Stored entries of the upper triangle of `H`.
+    /// Stored entries of the lower triangle of `H`.
     pub hessian_nnz: usize,
     /// Stored entries of the Cholesky factor (fill-in after AMD ordering).
     pub factor_nnz: usize,
@@ -150,14 +161,18 @@ pub struct Optimizer {
     pub fixed: BTreeSet<KeyId>,
 }
 
-/// Per-factor linearisation buffers (whitened and robust-weighted).
+/// Per-factor linearisation buffers (whitened and robust-weighted), allocated once.
 struct FactorBuffers {
-    residual: DVector<f64>,
-    jacobians: Vec<DMatrix<f64>>,
+    /// The residual (`m` entries).
+    residual: Vec<f64>,
+    /// The Jacobian blocks of all key slots side by side: `m × Σ dims`, column-major.
+    jacobian: Vec<f64>,
+    /// Tangent dimension of each key slot.
+    dims: Vec<usize>,
     /// `½ ρ(s)` at the linearisation point.
     cost: f64,
     /// The factor's blocks of `H`, `J_pᵀ J_q` for each of its [`structure::BlockTarget`]s in
-    /// order, column by column (diagonal blocks: upper triangle only); computed in the parallel
+    /// order, column by column (diagonal blocks: lower triangle only); computed in the parallel
     /// phase so that assembly only adds.
     products: Vec<f64>,
     /// The factor's contributions `J_pᵀ r` to `g`, for each free slot in order.
@@ -184,7 +199,7 @@ impl Optimizer {
         }
         let mut solver = SparseCholesky::new(&structure)?;
         let analysis_s = start.elapsed().as_secs_f64();
-        let mut engine = Engine::new(graph, &structure, &self.options)?;
+        let mut engine = Engine::new(graph, values, &structure, &self.options)?;
         let initial_cost = engine.cost(values)?;
         if !initial_cost.is_finite() {
             return Err(PgoError::NonFiniteInitialCost(initial_cost));
@@ -240,31 +255,50 @@ struct Engine<'a> {
     structure: &'a Structure,
     options: &'a OptimizerOptions,
     buffers: Vec<FactorBuffers>,
-    /// Upper triangle of `H` (undamped).
+    /// Lower triangle of `H` (undamped).
     hessian: Vec<f64>,
     /// `g = Σ w JᵀΩr`.
     gradient: Vec<f64>,
     /// Work array for the damped matrix.
     damped: Vec<f64>,
+    /// Per-factor cost terms of the last cost evaluation.
+    costs: Vec<f64>,
 }
 
 impl<'a> Engine<'a> {
     fn new(
         graph: &'a FactorGraph,
+        values: &Values,
         structure: &'a Structure,
         options: &'a OptimizerOptions,
     ) -> Result<Self, PgoError> {
-        let buffers = graph
-            .factors()
-            .iter()
-            .map(|f| FactorBuffers {
-                residual: DVector::zeros(f.residual_dim()),
-                jacobians: Vec::new(),
+        let mut buffers = Vec::with_capacity(graph.len());
+        for (fi, f) in graph.factors().iter().enumerate() {
+            let m = f.residual_dim();
+            let dims: Vec<usize> =
+                f.keys().iter().map(|k| values.dim(*k)).collect::<Result<_, _>>()?;
+            let products = structure.targets[fi]
+                .iter()
+                .map(|t| {
+                    let (r, c) = (dims[t.row_slot], dims[t.col_slot]);
+                    if t.diagonal { r * (r + 1) / 2 } else { r * c }
+                })
+                .sum();
+            let gradient = structure.slots[fi]
+                .iter()
+                .zip(&dims)
+                .filter(|(v, _)| v.is_some())
+                .map(|(_, d)| d)
+                .sum();
+            buffers.push(FactorBuffers {
+                residual: vec![0.0; m],
+                jacobian: vec![0.0; m * dims.iter().sum::<usize>()],
+                dims,
                 cost: 0.0,
-                products: Vec::new(),
-                gradient: Vec::new(),
-            })
-            .collect();
+                products: vec![0.0; products],
+                gradient: vec![0.0; gradient],
+            });
+        }
         Ok(Self {
             graph,
             structure,
@@ -273,30 +307,37 @@ impl<'a> Engine<'a> {
             hessian: vec![0.0; structure.nnz()],
             gradient: vec![0.0; structure.n],
             damped: vec![0.0; structure.nnz()],
+            costs: vec![0.0; graph.len()],
         })
     }
 
     /// `½ Σ ρ(rᵀΩr)` at `values`; per-factor terms are computed in parallel and summed in
     /// factor order.
-    fn cost(&self, values: &Values) -> Result<f64, PgoError> {
+    fn cost(&mut self, values: &Values) -> Result<f64, PgoError> {
         let factors = self.graph.factors();
-        let terms: Vec<Result<f64, FactorError>> = if self.options.parallel {
+        let terms = &mut self.costs;
+        let store = |r: &mut DVector<f64>, f: &dyn slam_core::Factor, c: &mut f64| {
+            factor_cost(f, values, r).map(|v| *c = v)
+        };
+        // The first failing factor in factor order, whatever the thread count.
+        let failure = if self.options.parallel {
             factors
                 .par_iter()
-                .map_init(
-                    || DVector::zeros(MAX_RESIDUAL),
-                    |r, f| factor_cost(f.as_ref(), values, r),
-                )
-                .collect()
+                .zip(terms.par_iter_mut())
+                .map_init(|| DVector::zeros(MAX_RESIDUAL), |r, (f, c)| store(r, f.as_ref(), c))
+                .find_first(Result::is_err)
         } else {
             let mut r = DVector::zeros(MAX_RESIDUAL);
-            factors.iter().map(|f| factor_cost(f.as_ref(), values, &mut r)).collect()
+            factors
+                .iter()
+                .zip(terms.iter_mut())
+                .map(|(f, c)| store(&mut r, f.as_ref(), c))
+                .find(Result::is_err)
         };
-        let mut total = 0.0;
-        for t in terms {
-            total += t?;
+        if let Some(Err(e)) = failure {
+            return Err(e.into());
         }
-        Ok(total)
+        Ok(terms.iter().sum())
     }
 
     /// Linearises every factor at `values` and assembles `H` and `g`; returns the cost there.
@@ -306,23 +347,23 @@ impl<'a> Engine<'a> {
         let work = |fi: usize, f: &dyn slam_core::Factor, buf: &mut FactorBuffers| {
             linearize_one(f, values, buf, &s.targets[fi], &s.slots[fi])
         };
-        let results: Vec<Result<(), FactorError>> = if self.options.parallel {
+        let failure = if self.options.parallel {
             factors
                 .par_iter()
                 .zip(self.buffers.par_iter_mut())
                 .enumerate()
                 .map(|(fi, (f, buf))| work(fi, f.as_ref(), buf))
-                .collect()
+                .find_first(Result::is_err)
         } else {
             factors
                 .iter()
                 .zip(self.buffers.iter_mut())
                 .enumerate()
                 .map(|(fi, (f, buf))| work(fi, f.as_ref(), buf))
-                .collect()
+                .find(Result::is_err)
         };
-        for r in results {
-            r?;
+        if let Some(Err(e)) = failure {
+            return Err(e.into());
         }
         self.hessian.iter_mut().for_each(|v| *v = 0.0);
         self.gradient.iter_mut().for_each(|v| *v = 0.0);
@@ -331,11 +372,11 @@ impl<'a> Engine<'a> {
             cost += buf.cost;
             let mut k = 0;
             for t in &s.targets[fi] {
-                let cols = buf.jacobians[t.col_slot].ncols();
-                let rows = buf.jacobians[t.row_slot].ncols();
+                let cols = buf.dims[t.col_slot];
+                let rows = buf.dims[t.row_slot];
                 for j in 0..cols {
                     let base = s.col_starts[t.start + j];
-                    let height = if t.diagonal { j + 1 } else { rows };
+                    let height = if t.diagonal { rows - j } else { rows };
                     for (h, p) in self.hessian[base..base + height]
                         .iter_mut()
                         .zip(&buf.products[k..k + height])
@@ -349,7 +390,7 @@ impl<'a> Engine<'a> {
             for (slot, var) in s.slots[fi].iter().enumerate() {
                 if let Some(v) = var {
                     let off = s.offsets[*v];
-                    let d = buf.jacobians[slot].ncols();
+                    let d = buf.dims[slot];
                     for (g, p) in
                         self.gradient[off..off + d].iter_mut().zip(&buf.gradient[k..k + d])
                     {
@@ -389,17 +430,80 @@ impl<'a> Engine<'a> {
         Ok(Some(delta))
     }
 
-    /// `values ⊕ δ` for the free variables.
-    fn retracted(&self, values: &Values, delta: &[f64]) -> Result<Values, PgoError> {
-        let mut out = values.clone();
+    /// `out = values ⊕ αδ` for the free variables (the fixed ones copied); `out` is reused,
+    /// so a trial step allocates nothing.
+    fn retract_into(
+        &self,
+        values: &Values,
+        delta: &[f64],
+        alpha: f64,
+        out: &mut Values,
+    ) -> Result<(), PgoError> {
+        out.assign(values);
         let s = self.structure;
+        let mut scaled = [0.0; MAX_STACK_DIM];
         for (v, key) in s.keys.iter().enumerate() {
-            out.retract(*key, &delta[s.offsets[v]..s.offsets[v] + s.dims[v]])?;
+            let d = &delta[s.offsets[v]..s.offsets[v] + s.dims[v]];
+            if alpha == 1.0 {
+                out.retract(*key, d)?;
+            } else if d.len() <= MAX_STACK_DIM {
+                let sd = &mut scaled[..d.len()];
+                sd.iter_mut().zip(d).for_each(|(o, x)| *o = alpha * x);
+                out.retract(*key, sd)?;
+            } else {
+                let sd: Vec<f64> = d.iter().map(|x| alpha * x).collect();
+                out.retract(*key, &sd)?;
+            }
         }
-        Ok(out)
+        Ok(())
     }
 
-    /// `δᵀ H δ` with the stored upper triangle.
+    /// Extends an accepted LM step `δ` (cost `f(1)`) along its ray `α ↦ cost(x ⊕ αδ)` while
+    /// the cost keeps falling: each trial length minimises the parabola through `f(0)`, the
+    /// exact slope `f'(0) = gᵀδ` and the best `f(α)` so far (or grows α by
+    /// [`MAX_EXTENSION_GROWTH`] where that parabola is concave). Taken only when the step
+    /// decreased the cost much more than the quadratic model predicted (gain ratio
+    /// [`EXTENSION_GAIN_RATIO`]): the Gauss–Newton model then overestimates the curvature
+    /// along `δ`, as on torus3D, where the gain ratio approaches 2 and plain steps converge
+    /// linearly (3.5 % per iteration). Returns the accepted `α` and its cost; `best` then holds
+    /// `x ⊕ αδ`.
+    fn extend_step(
+        &mut self,
+        values: &Values,
+        delta: &[f64],
+        f0: f64,
+        f1: f64,
+        best: &mut Values,
+        candidate: &mut Values,
+    ) -> Result<(f64, f64), PgoError> {
+        let slope = dot(&self.gradient, delta);
+        let (mut alpha, mut f_alpha) = (1.0, f1);
+        if slope.is_nan() || slope >= 0.0 {
+            return Ok((alpha, f_alpha));
+        }
+        for _ in 0..MAX_EXTENSIONS {
+            let curvature = 2.0 * (f_alpha - f0 - slope * alpha) / (alpha * alpha);
+            let next = if curvature > 0.0 {
+                (-slope / curvature).min(alpha * MAX_EXTENSION_GROWTH)
+            } else {
+                alpha * MAX_EXTENSION_GROWTH
+            };
+            if next.is_nan() || next < MIN_EXTENSION_GROWTH * alpha {
+                break;
+            }
+            self.retract_into(values, delta, next, candidate)?;
+            let f = self.cost(candidate)?;
+            if f.is_nan() || f >= f_alpha {
+                break;
+            }
+            std::mem::swap(best, candidate);
+            alpha = next;
+            f_alpha = f;
+        }
+        Ok((alpha, f_alpha))
+    }
+
+    /// `δᵀ H δ` with the stored lower triangle.
     fn quadratic(&self, delta: &[f64]) -> f64 {
         let s = self.structure;
         let mut total = 0.0;
@@ -437,6 +541,8 @@ impl<'a> Engine<'a> {
         // λ of the factorisation still held by `solver`, when it produced the last accepted step.
         let mut held: Option<f64> = None;
         let mut last_relative_decrease = f64::INFINITY;
+        let mut trial = values.clone();
+        let mut candidate: Option<Values> = None;
         for _ in 0..self.options.max_iterations {
             cost = self.linearize(values)?;
             let gnorm = self.gradient_norm();
@@ -482,20 +588,28 @@ impl<'a> Engine<'a> {
             let mut rejected = 0;
             let accepted = loop {
                 if let Some(delta) = self.solve(solver, lambda)? {
-                    let trial = self.retracted(values, &delta)?;
+                    self.retract_into(values, &delta, 1.0, &mut trial)?;
                     let new_cost = self.cost(&trial)?;
                     // g2o's gain ratio in χ² = 2·cost units: predicted decrease δᵀ(λδ − g).
                     let predicted: f64 =
                         delta.iter().zip(&self.gradient).map(|(d, g)| d * (lambda * d - g)).sum();
                     let rho = 2.0 * (cost - new_cost) / (predicted + 1e-3);
                     if new_cost.is_finite() && new_cost < cost && rho > 0.0 {
-                        let step_norm = delta.iter().map(|d| d * d).sum::<f64>().sqrt();
+                        let (length, new_cost) = if self.options.lm_step_extension
+                            && rho > EXTENSION_GAIN_RATIO
+                        {
+                            let candidate = candidate.get_or_insert_with(|| values.clone());
+                            self.extend_step(values, &delta, cost, new_cost, &mut trial, candidate)?
+                        } else {
+                            (1.0, new_cost)
+                        };
+                        let step_norm = length * norm(&delta);
                         let used = lambda;
                         held = Some(lambda);
                         let alpha = (1.0 - (2.0 * rho - 1.0).powi(3)).clamp(1.0 / 3.0, 2.0 / 3.0);
                         lambda *= alpha;
                         nu = 2.0;
-                        break Some((trial, new_cost, step_norm, used));
+                        break Some((new_cost, step_norm, length, used));
                     }
                 }
                 rejected += 1;
@@ -510,12 +624,13 @@ impl<'a> Engine<'a> {
                     log.push(IterationInfo::no_step(cost, gnorm, lambda, rejected));
                     return Ok(Outcome { cost, termination: Termination::NoDecrease, log });
                 }
-                Some((trial, new_cost, step_norm, used)) => {
-                    *values = trial;
+                Some((new_cost, step_norm, step_length, used)) => {
+                    std::mem::swap(values, &mut trial);
                     log.push(IterationInfo {
                         cost: new_cost,
                         gradient_norm: gnorm,
                         step_norm,
+                        step_length,
                         damping: used,
                         rejected,
                     });
@@ -539,6 +654,7 @@ impl<'a> Engine<'a> {
     ) -> Result<Outcome, PgoError> {
         let mut cost = initial_cost;
         let mut log = Vec::new();
+        let mut trial = values.clone();
         for iteration in 0..self.options.max_iterations {
             cost = self.linearize(values)?;
             let gnorm = self.gradient_norm();
@@ -548,14 +664,15 @@ impl<'a> Engine<'a> {
             }
             let delta =
                 self.solve(solver, 0.0)?.ok_or(PgoError::NotPositiveDefinite { iteration })?;
-            let trial = self.retracted(values, &delta)?;
+            self.retract_into(values, &delta, 1.0, &mut trial)?;
             let new_cost = self.cost(&trial)?;
-            let step_norm = delta.iter().map(|d| d * d).sum::<f64>().sqrt();
-            *values = trial;
+            let step_norm = norm(&delta);
+            std::mem::swap(values, &mut trial);
             log.push(IterationInfo {
                 cost: new_cost,
                 gradient_norm: gnorm,
                 step_norm,
+                step_length: 1.0,
                 damping: 0.0,
                 rejected: 0,
             });
@@ -579,6 +696,7 @@ impl<'a> Engine<'a> {
         let mut cost = initial_cost;
         let mut log = Vec::new();
         let mut radius = self.options.dogleg_initial_radius;
+        let mut trial = values.clone();
         for iteration in 0..self.options.max_iterations {
             cost = self.linearize(values)?;
             let gnorm = self.gradient_norm();
@@ -591,7 +709,6 @@ impl<'a> Engine<'a> {
             let g2: f64 = g.iter().map(|v| v * v).sum();
             let ghg = self.quadratic(&g);
             let sd: Vec<f64> = g.iter().map(|v| -v * g2 / ghg.max(1e-300)).collect();
-            let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
             let (gn_norm, sd_norm) = (norm(&gn), norm(&sd));
             let mut rejected = 0;
             let accepted = loop {
@@ -610,7 +727,7 @@ impl<'a> Engine<'a> {
                 };
                 let predicted = -delta.iter().zip(&g).map(|(d, g)| d * g).sum::<f64>()
                     - 0.5 * self.quadratic(&delta);
-                let trial = self.retracted(values, &delta)?;
+                self.retract_into(values, &delta, 1.0, &mut trial)?;
                 let new_cost = self.cost(&trial)?;
                 let rho = (cost - new_cost) / predicted.max(1e-300);
                 let step_norm = norm(&delta);
@@ -620,7 +737,7 @@ impl<'a> Engine<'a> {
                     radius = 0.5 * step_norm.min(radius);
                 }
                 if new_cost.is_finite() && new_cost < cost {
-                    break Some((trial, new_cost, step_norm));
+                    break Some((new_cost, step_norm));
                 }
                 rejected += 1;
                 if rejected >= self.options.lm_max_rejections || radius < 1e-12 {
@@ -632,12 +749,13 @@ impl<'a> Engine<'a> {
                     log.push(IterationInfo::no_step(cost, gnorm, radius, rejected));
                     return Ok(Outcome { cost, termination: Termination::NoDecrease, log });
                 }
-                Some((trial, new_cost, step_norm)) => {
-                    *values = trial;
+                Some((new_cost, step_norm)) => {
+                    std::mem::swap(values, &mut trial);
                     log.push(IterationInfo {
                         cost: new_cost,
                         gradient_norm: gnorm,
                         step_norm,
+                        step_length: 1.0,
                         damping: radius,
                         rejected,
                     });
@@ -656,6 +774,23 @@ impl<'a> Engine<'a> {
 /// LM tries the predicted-decrease stopping test only after a step that decreased the cost by
 /// less than this fraction.
 const NEAR_CONVERGENCE: f64 = 1e-4;
+
+/// LM extends an accepted step along its ray when its gain ratio (actual over predicted
+/// decrease) exceeds this: the model then underestimates the decrease by a wide margin.
+const EXTENSION_GAIN_RATIO: f64 = 1.5;
+
+/// Trial lengths of one step extension.
+const MAX_EXTENSIONS: usize = 4;
+
+/// A step extension multiplies α by at most this per trial.
+const MAX_EXTENSION_GROWTH: f64 = 32.0;
+
+/// A step extension stops when the next α would be less than this multiple of the current one
+/// (the gain would not pay for the cost evaluation).
+const MIN_EXTENSION_GROWTH: f64 = 1.5;
+
+/// Variable dimension up to which a scaled step is formed on the stack.
+const MAX_STACK_DIM: usize = 16;
 
 /// Residual dimension that the per-thread scratch of the cost evaluation starts with (grown on
 /// demand).
@@ -694,6 +829,11 @@ fn factor_cost(
     Ok(0.5 * f.robust_kernel().rho(s))
 }
 
+/// `‖v‖₂`.
+fn norm(v: &[f64]) -> f64 {
+    dot(v, v).sqrt()
+}
+
 /// `Σ aᵢ bᵢ`.
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
@@ -717,7 +857,7 @@ fn whiten_columns(w: &DMatrix<f64>, data: &mut [f64], m: usize, scale: f64) {
 
 /// Evaluates one factor with Jacobians into `buf`, whitened by `W` and scaled by `√w` of the
 /// robust kernel, records its cost `½ ρ(s)`, and forms its products `J_pᵀ J_q` for `targets`
-/// and `J_pᵀ r` for the free `slots`. Allocates only on the first call.
+/// and `J_pᵀ r` for the free `slots`. Allocates nothing for factors of up to three keys.
 fn linearize_one(
     f: &dyn slam_core::Factor,
     values: &Values,
@@ -725,22 +865,11 @@ fn linearize_one(
     targets: &[structure::BlockTarget],
     slots: &[Option<usize>],
 ) -> Result<(), FactorError> {
-    let m = f.residual_dim();
-    if buf.jacobians.len() != f.keys().len() {
-        buf.jacobians = f
-            .keys()
-            .iter()
-            .map(|k| values.dim(*k).map(|d| DMatrix::zeros(m, d)))
-            .collect::<Result<_, _>>()?;
-    }
-    {
-        let mut views: Vec<nalgebra::DMatrixViewMut<'_, f64>> =
-            buf.jacobians.iter_mut().map(|j| j.as_view_mut()).collect();
-        f.evaluate(values, buf.residual.as_view_mut(), Some(&mut views))?;
-    }
+    let m = buf.residual.len();
+    evaluate_into(f, values, &mut buf.residual, &mut buf.jacobian, &buf.dims)?;
     let w = f.noise_model().sqrt_information();
-    whiten_columns(w, buf.residual.as_mut_slice(), m, 1.0);
-    let s = buf.residual.norm_squared();
+    whiten_columns(w, &mut buf.residual, m, 1.0);
+    let s = dot(&buf.residual, &buf.residual);
     if !s.is_finite() {
         return Err(FactorError::NonFinite { keys: f.keys().to_vec() });
     }
@@ -748,26 +877,85 @@ fn linearize_one(
     buf.cost = 0.5 * kernel.rho(s);
     let scale = if kernel.is_none() { 1.0 } else { kernel.weight(s).sqrt() };
     if scale != 1.0 {
-        buf.residual *= scale;
+        buf.residual.iter_mut().for_each(|r| *r *= scale);
     }
-    for j in &mut buf.jacobians {
-        whiten_columns(w, j.as_mut_slice(), m, scale);
-    }
-    buf.products.clear();
+    whiten_columns(w, &mut buf.jacobian, m, scale);
+    // Column offset of each slot's block in `jacobian`.
+    let mut starts = [0usize; MAX_INLINE_KEYS + 1];
+    let mut offsets_vec;
+    let starts: &[usize] = if buf.dims.len() <= MAX_INLINE_KEYS {
+        for (i, d) in buf.dims.iter().enumerate() {
+            starts[i + 1] = starts[i] + m * d;
+        }
+        &starts[..=buf.dims.len()]
+    } else {
+        offsets_vec = vec![0; buf.dims.len() + 1];
+        for (i, d) in buf.dims.iter().enumerate() {
+            offsets_vec[i + 1] = offsets_vec[i] + m * d;
+        }
+        &offsets_vec
+    };
+    let block = |slot: usize| &buf.jacobian[starts[slot]..starts[slot + 1]];
+    let mut k = 0;
     for t in targets {
-        let a = buf.jacobians[t.row_slot].as_slice();
-        let b = buf.jacobians[t.col_slot].as_slice();
-        for (j, bj) in b.chunks_exact(m).enumerate() {
-            let height = if t.diagonal { j + 1 } else { a.len() / m };
-            buf.products.extend(a.chunks_exact(m).take(height).map(|ai| dot(ai, bj)));
+        let a = block(t.row_slot);
+        for (j, bj) in block(t.col_slot).chunks_exact(m).enumerate() {
+            let first = if t.diagonal { j } else { 0 };
+            for ai in a[first * m..].chunks_exact(m) {
+                buf.products[k] = dot(ai, bj);
+                k += 1;
+            }
         }
     }
-    buf.gradient.clear();
+    let mut k = 0;
     for (slot, var) in slots.iter().enumerate() {
         if var.is_some() {
-            let r = buf.residual.as_slice();
-            buf.gradient.extend(buf.jacobians[slot].as_slice().chunks_exact(m).map(|c| dot(c, r)));
+            for c in block(slot).chunks_exact(m) {
+                buf.gradient[k] = dot(c, &buf.residual);
+                k += 1;
+            }
         }
     }
     Ok(())
+}
+
+/// Factors with up to this many keys are evaluated without allocating views.
+const MAX_INLINE_KEYS: usize = 3;
+
+/// Calls `f.evaluate` with `residual` and views of `jacobian` (slot blocks of `m × dims[i]`
+/// side by side, column-major) as its output buffers.
+fn evaluate_into(
+    f: &dyn slam_core::Factor,
+    values: &Values,
+    residual: &mut [f64],
+    jacobian: &mut [f64],
+    dims: &[usize],
+) -> Result<(), FactorError> {
+    let m = residual.len();
+    let r = DVectorViewMut::from_slice(residual, m);
+    fn view(data: &mut [f64], m: usize, d: usize) -> DMatrixViewMut<'_, f64> {
+        DMatrixViewMut::from_slice(data, m, d)
+    }
+    match *dims {
+        [d0] => f.evaluate(values, r, Some(&mut [view(jacobian, m, d0)])),
+        [d0, d1] => {
+            let (a, b) = jacobian.split_at_mut(m * d0);
+            f.evaluate(values, r, Some(&mut [view(a, m, d0), view(b, m, d1)]))
+        }
+        [d0, d1, d2] => {
+            let (a, rest) = jacobian.split_at_mut(m * d0);
+            let (b, c) = rest.split_at_mut(m * d1);
+            f.evaluate(values, r, Some(&mut [view(a, m, d0), view(b, m, d1), view(c, m, d2)]))
+        }
+        _ => {
+            let mut views = Vec::with_capacity(dims.len());
+            let mut rest = jacobian;
+            for &d in dims {
+                let (a, b) = rest.split_at_mut(m * d);
+                views.push(view(a, m, d));
+                rest = b;
+            }
+            f.evaluate(values, r, Some(&mut views))
+        }
+    }
 }

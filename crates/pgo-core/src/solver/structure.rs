@@ -1,11 +1,18 @@
 //! The block structure of the normal equations: which variables are free, where each lies in
-//! the stacked tangent vector, the scalar CSC pattern of the upper triangle of `H = JᵀΩJ`, and
+//! the stacked tangent vector, the scalar CSC pattern of the lower triangle of `H = JᵀΩJ`, and
 //! for every factor where its Jacobian products land in `H`'s value array.
+//!
+//! The free variables are laid out in a fill-reducing elimination order (AMD on the graph of
+//! variables, one node per variable rather than per scalar), so `H` is assembled already
+//! permuted and the sparse Cholesky factorises it as it is, with no per-iteration permutation.
 //!
 //! Computed once per graph structure; every iteration only refills values.
 
 use std::collections::{BTreeSet, HashMap};
 
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::sparse::SymbolicSparseColMatRef;
+use faer::sparse::linalg::amd;
 use slam_core::graph::{FactorGraph, KeyId, Values};
 
 use crate::error::PgoError;
@@ -17,11 +24,11 @@ pub(crate) struct BlockTarget {
     pub(crate) row_slot: usize,
     /// Slot of the block's columns.
     pub(crate) col_slot: usize,
-    /// Whether this is a diagonal block (`row_slot == col_slot`): only its upper triangle is
-    /// stored.
+    /// Whether this is a diagonal block (`row_slot == col_slot`): only its lower triangle is
+    /// stored, column `j` holding rows `j..d`.
     pub(crate) diagonal: bool,
     /// Offset into [`Structure::col_starts`]: for column `j` of the block, the position in the
-    /// value array of its first row is `col_starts[start + j]`.
+    /// value array of its first stored row is `col_starts[start + j]`.
     pub(crate) start: usize,
 }
 
@@ -30,15 +37,16 @@ pub(crate) struct BlockTarget {
 pub(crate) struct Structure {
     /// Free variables in key order.
     pub(crate) keys: Vec<KeyId>,
-    /// Offset of each free variable in the stacked tangent vector.
+    /// Offset of each free variable (in key order) in the stacked tangent vector, which is
+    /// laid out in elimination order.
     pub(crate) offsets: Vec<usize>,
     /// Tangent dimension of each free variable.
     pub(crate) dims: Vec<usize>,
     /// Total dimension.
     pub(crate) n: usize,
-    /// CSC column pointers of the upper triangle of `H`.
+    /// CSC column pointers of the lower triangle of `H`.
     pub(crate) col_ptr: Vec<usize>,
-    /// CSC row indices (sorted within each column).
+    /// CSC row indices (sorted within each column, the diagonal first).
     pub(crate) row_idx: Vec<usize>,
     /// Per factor, per key slot: the free-variable index, or `None` for a fixed variable.
     pub(crate) slots: Vec<Vec<Option<usize>>>,
@@ -58,56 +66,70 @@ impl Structure {
         fixed: &BTreeSet<KeyId>,
     ) -> Result<Self, PgoError> {
         graph.check(values)?;
+        for key in fixed {
+            if !values.contains(*key) {
+                return Err(PgoError::UnknownFixedVariable { key: *key });
+            }
+        }
         let mut keys = Vec::new();
-        let mut offsets = Vec::new();
         let mut dims = Vec::new();
         let mut index = HashMap::new();
-        let mut n = 0;
         for (key, var) in values.iter() {
             if fixed.contains(&key) {
                 continue;
             }
             index.insert(key, keys.len());
             keys.push(key);
-            offsets.push(n);
             dims.push(var.dim());
-            n += var.dim();
         }
-        for key in fixed {
-            if !values.contains(*key) {
-                return Err(PgoError::UnknownFixedVariable { key: *key });
-            }
-        }
-        // Which blocks (row variable a ≤ column variable b) are structurally non-zero.
         let n_vars = keys.len();
-        let mut rows_of: Vec<BTreeSet<usize>> = (0..n_vars).map(|b| BTreeSet::from([b])).collect();
+        // Free-variable slots of every factor, and the variable adjacency (both directions).
         let mut slots = Vec::with_capacity(graph.len());
+        let mut neighbours: Vec<Vec<usize>> = vec![Vec::new(); n_vars];
         for (fi, f) in graph.factors().iter().enumerate() {
             let s: Vec<Option<usize>> = f.keys().iter().map(|k| index.get(k).copied()).collect();
             let free: Vec<usize> = s.iter().flatten().copied().collect();
-            let distinct: BTreeSet<usize> = free.iter().copied().collect();
-            if distinct.len() != free.len() {
-                return Err(PgoError::RepeatedKey { factor: fi });
-            }
-            for &a in &free {
-                for &b in &free {
-                    if a <= b {
-                        rows_of[b].insert(a);
+            for (i, &a) in free.iter().enumerate() {
+                for &b in &free[..i] {
+                    if a == b {
+                        return Err(PgoError::RepeatedKey { factor: fi });
                     }
+                    neighbours[a].push(b);
+                    neighbours[b].push(a);
                 }
             }
             slots.push(s);
         }
-        // Scalar CSC pattern of the upper triangle, and where each block column starts.
+        for list in &mut neighbours {
+            list.sort_unstable();
+            list.dedup();
+        }
+        // Elimination order: `order[k]` is the variable eliminated k-th, `rank[v]` its place.
+        let order = amd_order(&neighbours)?;
+        let mut rank = vec![0; n_vars];
+        for (k, &v) in order.iter().enumerate() {
+            rank[v] = k;
+        }
+        let mut offsets = vec![0; n_vars];
+        let mut n = 0;
+        for &v in &order {
+            offsets[v] = n;
+            n += dims[v];
+        }
+        // Scalar CSC pattern of the lower triangle, block column by block column in elimination
+        // order; within a column, row blocks ascend (the diagonal block first).
         let mut col_ptr = Vec::with_capacity(n + 1);
         let mut row_idx = Vec::new();
         col_ptr.push(0);
-        // block_col_start[(a, b)][j]: value position of row offsets[a] in column offsets[b] + j.
         let mut block_start: HashMap<(usize, usize), usize> = HashMap::new();
         let mut col_starts = Vec::new();
         let mut diagonal = vec![0; n];
-        for b in 0..n_vars {
-            let rows: Vec<usize> = rows_of[b].iter().copied().collect();
+        let mut rows: Vec<usize> = Vec::new();
+        for &b in &order {
+            rows.clear();
+            rows.push(b);
+            rows.extend(neighbours[b].iter().copied().filter(|&a| rank[a] > rank[b]));
+            rows[1..].sort_unstable_by_key(|&a| rank[a]);
             for &a in &rows {
                 block_start.insert((a, b), col_starts.len());
                 col_starts.extend(std::iter::repeat_n(0, dims[b]));
@@ -116,10 +138,10 @@ impl Structure {
                 for &a in &rows {
                     let pos = row_idx.len();
                     col_starts[block_start[&(a, b)] + j] = pos;
-                    let height = if a == b { j + 1 } else { dims[a] };
-                    row_idx.extend(offsets[a]..offsets[a] + height);
+                    let first = if a == b { j } else { 0 };
+                    row_idx.extend(offsets[a] + first..offsets[a] + dims[a]);
                     if a == b {
-                        diagonal[offsets[b] + j] = pos + j;
+                        diagonal[offsets[b] + j] = pos;
                     }
                 }
                 col_ptr.push(row_idx.len());
@@ -132,7 +154,7 @@ impl Structure {
                 for (p, a) in s.iter().enumerate() {
                     for (q, b) in s.iter().enumerate() {
                         if let (Some(a), Some(b)) = (a, b)
-                            && a <= b
+                            && rank[*a] >= rank[*b]
                         {
                             t.push(BlockTarget {
                                 row_slot: p,
@@ -149,8 +171,38 @@ impl Structure {
         Ok(Self { keys, offsets, dims, n, col_ptr, row_idx, slots, targets, col_starts, diagonal })
     }
 
-    /// Number of stored entries of the upper triangle.
+    /// Number of stored entries of the lower triangle.
     pub(crate) fn nnz(&self) -> usize {
         self.row_idx.len()
     }
+}
+
+/// Approximate minimum degree ordering (faer's AMD, with its default dense-row and aggressive
+/// absorption settings) of the graph with adjacency lists `neighbours` (symmetric, sorted, no
+/// self loops). Returns the variables in elimination order.
+fn amd_order(neighbours: &[Vec<usize>]) -> Result<Vec<usize>, PgoError> {
+    let n = neighbours.len();
+    // The strictly upper pattern, column by column, rows ascending.
+    let mut col_ptr = Vec::with_capacity(n + 1);
+    let mut row_idx = Vec::new();
+    col_ptr.push(0);
+    for (j, list) in neighbours.iter().enumerate() {
+        row_idx.extend(list.iter().copied().take_while(|&i| i < j));
+        col_ptr.push(row_idx.len());
+    }
+    let nnz = row_idx.len();
+    let pattern = SymbolicSparseColMatRef::new_checked(n, n, &col_ptr, None, &row_idx);
+    let mut perm = vec![0usize; n];
+    let mut perm_inv = vec![0usize; n];
+    let mut buffer = MemBuffer::try_new(amd::order_scratch::<usize>(n, nnz))
+        .map_err(|_| PgoError::LinearSolver("out of memory for the ordering".into()))?;
+    amd::order(
+        &mut perm,
+        &mut perm_inv,
+        pattern,
+        amd::Control::default(),
+        MemStack::new(&mut buffer),
+    )
+    .map_err(|e| PgoError::LinearSolver(format!("AMD ordering failed: {e:?}")))?;
+    Ok(perm)
 }
