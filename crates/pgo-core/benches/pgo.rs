@@ -3,7 +3,9 @@
 //! One measurement run. For each file it re-runs itself as a child process (`--file PATH`) so
 //! that the child's peak resident memory (`VmHWM`) belongs to that file alone; the child parses
 //! the file, builds the problem, times `Optimizer::run` (Levenberg–Marquardt, default options,
-//! the file's own initial guess or the odometry/spanning-tree guess) and prints one JSON line.
+//! the file's own initial guess or the odometry/spanning-tree guess), then again with GTSAM's
+//! stopping rule (`gtsam_stopping`: relative and absolute decrease 1e-5, as `pgo_gtsam.py`
+//! runs GTSAM), and prints one JSON line.
 //! With `--json` the parent prints `{"files": [...]}` as its last line.
 
 use std::path::{Path, PathBuf};
@@ -42,20 +44,38 @@ fn guess_name(g: &pgo_core::g2o::InitialGuess) -> &'static str {
     }
 }
 
+/// GTSAM's default stopping rule (`LevenbergMarquardtParams`: relative and absolute error
+/// decrease 1e-5, 100 iterations), which `pgo_gtsam.py` uses: the side-by-side speed comparison
+/// runs both optimisers to the same rule.
+fn gtsam_stopping() -> OptimizerOptions {
+    OptimizerOptions {
+        relative_decrease_tolerance: 1e-5,
+        absolute_decrease_tolerance: 1e-5,
+        max_iterations: 100,
+        ..OptimizerOptions::default()
+    }
+}
+
 fn run_file(path: &Path) -> Result<String, String> {
     let mut g = read_g2o_file(path, &ReadOptions::default()).map_err(|e| e.to_string())?;
     let guess = complete_initial_guess(&mut g).map_err(|e| e.to_string())?;
-    let mut problem = Problem::from_g2o(&g, RobustKernel::none()).map_err(|e| e.to_string())?;
-    let optimizer =
-        Optimizer::new(OptimizerOptions::default()).with_fixed(problem.fixed.iter().copied());
-    let start = Instant::now();
-    let report = optimizer.run(&problem.graph, &mut problem.values).map_err(|e| e.to_string())?;
-    let optimize_s = start.elapsed().as_secs_f64();
+    let problem = Problem::from_g2o(&g, RobustKernel::none()).map_err(|e| e.to_string())?;
+    let run = |options: OptimizerOptions| -> Result<(pgo_core::Report, f64), String> {
+        let mut values = problem.values.clone();
+        let optimizer = Optimizer::new(options).with_fixed(problem.fixed.iter().copied());
+        let start = Instant::now();
+        let report = optimizer.run(&problem.graph, &mut values).map_err(|e| e.to_string())?;
+        Ok((report, start.elapsed().as_secs_f64()))
+    };
+    let (report, optimize_s) = run(OptimizerOptions::default())?;
+    let (same_rule, same_rule_s) = run(gtsam_stopping())?;
     let name = path.file_stem().and_then(|s| s.to_str()).unwrap_or("?");
     Ok(format!(
         "{{\"file\": \"{name}\", \"vertices\": {}, \"edges\": {}, \"initial_guess\": \"{}\", \
          \"initial_cost\": {:e}, \"final_cost\": {:e}, \"iterations\": {}, \"converged\": {}, \
-         \"optimize_s\": {optimize_s:.6}, \"analysis_s\": {:.6}, \"peak_rss_mb\": {:.1}}}",
+         \"optimize_s\": {optimize_s:.6}, \"analysis_s\": {:.6}, \"gtsam_stopping\": \
+         {{\"final_cost\": {:e}, \"iterations\": {}, \"optimize_s\": {same_rule_s:.6}, \
+         \"analysis_s\": {:.6}}}, \"peak_rss_mb\": {:.1}}}",
         g.vertices.len(),
         g.edges.len(),
         guess_name(&guess),
@@ -64,6 +84,9 @@ fn run_file(path: &Path) -> Result<String, String> {
         report.iterations,
         report.converged(),
         report.analysis_s,
+        same_rule.final_cost,
+        same_rule.iterations,
+        same_rule.analysis_s,
         peak_rss_mb()
     ))
 }

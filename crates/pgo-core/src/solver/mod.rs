@@ -169,14 +169,17 @@ struct FactorBuffers {
     jacobian: Vec<f64>,
     /// Tangent dimension of each key slot.
     dims: Vec<usize>,
+    /// Where each slot's block starts in `jacobian` (one more entry: the end).
+    starts: Vec<usize>,
     /// `½ ρ(s)` at the linearisation point.
     cost: f64,
-    /// The factor's blocks of `H`, `J_pᵀ J_q` for each of its [`structure::BlockTarget`]s in
-    /// order, column by column (diagonal blocks: lower triangle only); computed in the parallel
-    /// phase so that assembly only adds.
-    products: Vec<f64>,
-    /// The factor's contributions `J_pᵀ r` to `g`, for each free slot in order.
-    gradient: Vec<f64>,
+}
+
+impl FactorBuffers {
+    /// The whitened Jacobian block of key slot `slot` (`m × dims[slot]`, column-major).
+    fn block(&self, slot: usize) -> &[f64] {
+        &self.jacobian[self.starts[slot]..self.starts[slot + 1]]
+    }
 }
 
 impl Optimizer {
@@ -273,30 +276,20 @@ impl<'a> Engine<'a> {
         options: &'a OptimizerOptions,
     ) -> Result<Self, PgoError> {
         let mut buffers = Vec::with_capacity(graph.len());
-        for (fi, f) in graph.factors().iter().enumerate() {
+        for f in graph.factors() {
             let m = f.residual_dim();
             let dims: Vec<usize> =
                 f.keys().iter().map(|k| values.dim(*k)).collect::<Result<_, _>>()?;
-            let products = structure.targets[fi]
-                .iter()
-                .map(|t| {
-                    let (r, c) = (dims[t.row_slot], dims[t.col_slot]);
-                    if t.diagonal { r * (r + 1) / 2 } else { r * c }
-                })
-                .sum();
-            let gradient = structure.slots[fi]
-                .iter()
-                .zip(&dims)
-                .filter(|(v, _)| v.is_some())
-                .map(|(_, d)| d)
-                .sum();
+            let mut starts = vec![0; dims.len() + 1];
+            for (i, d) in dims.iter().enumerate() {
+                starts[i + 1] = starts[i] + m * d;
+            }
             buffers.push(FactorBuffers {
                 residual: vec![0.0; m],
-                jacobian: vec![0.0; m * dims.iter().sum::<usize>()],
+                jacobian: vec![0.0; starts[dims.len()]],
                 dims,
+                starts,
                 cost: 0.0,
-                products: vec![0.0; products],
-                gradient: vec![0.0; gradient],
             });
         }
         Ok(Self {
@@ -344,63 +337,46 @@ impl<'a> Engine<'a> {
     fn linearize(&mut self, values: &Values) -> Result<f64, PgoError> {
         let factors = self.graph.factors();
         let s = self.structure;
-        let work = |fi: usize, f: &dyn slam_core::Factor, buf: &mut FactorBuffers| {
-            linearize_one(f, values, buf, &s.targets[fi], &s.slots[fi])
-        };
+        // Phase 1, per factor: whitened residual and Jacobians.
         let failure = if self.options.parallel {
             factors
                 .par_iter()
                 .zip(self.buffers.par_iter_mut())
-                .enumerate()
-                .map(|(fi, (f, buf))| work(fi, f.as_ref(), buf))
+                .map(|(f, buf)| linearize_one(f.as_ref(), values, buf))
                 .find_first(Result::is_err)
         } else {
             factors
                 .iter()
                 .zip(self.buffers.iter_mut())
-                .enumerate()
-                .map(|(fi, (f, buf))| work(fi, f.as_ref(), buf))
+                .map(|(f, buf)| linearize_one(f.as_ref(), values, buf))
                 .find(Result::is_err)
         };
         if let Some(Err(e)) = failure {
             return Err(e.into());
         }
-        self.hessian.iter_mut().for_each(|v| *v = 0.0);
-        self.gradient.iter_mut().for_each(|v| *v = 0.0);
-        let mut cost = 0.0;
-        for (fi, buf) in self.buffers.iter().enumerate() {
-            cost += buf.cost;
-            let mut k = 0;
-            for t in &s.targets[fi] {
-                let cols = buf.dims[t.col_slot];
-                let rows = buf.dims[t.row_slot];
-                for j in 0..cols {
-                    let base = s.col_starts[t.start + j];
-                    let height = if t.diagonal { rows - j } else { rows };
-                    for (h, p) in self.hessian[base..base + height]
-                        .iter_mut()
-                        .zip(&buf.products[k..k + height])
-                    {
-                        *h += p;
-                    }
-                    k += height;
-                }
-            }
-            let mut k = 0;
-            for (slot, var) in s.slots[fi].iter().enumerate() {
-                if let Some(v) = var {
-                    let off = s.offsets[*v];
-                    let d = buf.dims[slot];
-                    for (g, p) in
-                        self.gradient[off..off + d].iter_mut().zip(&buf.gradient[k..k + d])
-                    {
-                        *g += p;
-                    }
-                    k += d;
-                }
-            }
+        // Phase 2, per block column of H: the products J_aᵀ J_b and gradients J_bᵀ r that land
+        // there, added in factor order.
+        let mut h_rest = &mut self.hessian[..];
+        let mut g_rest = &mut self.gradient[..];
+        let mut work: Vec<(&mut [f64], &mut [f64], &structure::Column)> =
+            Vec::with_capacity(s.columns.len());
+        for col in &s.columns {
+            let (h, hr) = h_rest.split_at_mut(col.values.len());
+            let (g, gr) = g_rest.split_at_mut(s.dims[col.var]);
+            work.push((h, g, col));
+            h_rest = hr;
+            g_rest = gr;
         }
-        Ok(cost)
+        let buffers = &self.buffers;
+        let assemble = |(h, g, col): &mut (&mut [f64], &mut [f64], &structure::Column)| {
+            assemble_column(s, buffers, col, h, g)
+        };
+        if self.options.parallel {
+            work.par_iter_mut().for_each(assemble);
+        } else {
+            work.iter_mut().for_each(assemble);
+        }
+        Ok(self.buffers.iter().map(|b| b.cost).sum())
     }
 
     fn gradient_norm(&self) -> f64 {
@@ -856,14 +832,12 @@ fn whiten_columns(w: &DMatrix<f64>, data: &mut [f64], m: usize, scale: f64) {
 }
 
 /// Evaluates one factor with Jacobians into `buf`, whitened by `W` and scaled by `√w` of the
-/// robust kernel, records its cost `½ ρ(s)`, and forms its products `J_pᵀ J_q` for `targets`
-/// and `J_pᵀ r` for the free `slots`. Allocates nothing for factors of up to three keys.
+/// robust kernel, and records its cost `½ ρ(s)`. Allocates nothing for factors of up to three
+/// keys.
 fn linearize_one(
     f: &dyn slam_core::Factor,
     values: &Values,
     buf: &mut FactorBuffers,
-    targets: &[structure::BlockTarget],
-    slots: &[Option<usize>],
 ) -> Result<(), FactorError> {
     let m = buf.residual.len();
     evaluate_into(f, values, &mut buf.residual, &mut buf.jacobian, &buf.dims)?;
@@ -880,47 +854,43 @@ fn linearize_one(
         buf.residual.iter_mut().for_each(|r| *r *= scale);
     }
     whiten_columns(w, &mut buf.jacobian, m, scale);
-    // Column offset of each slot's block in `jacobian`.
-    let mut starts = [0usize; MAX_INLINE_KEYS + 1];
-    let mut offsets_vec;
-    let starts: &[usize] = if buf.dims.len() <= MAX_INLINE_KEYS {
-        for (i, d) in buf.dims.iter().enumerate() {
-            starts[i + 1] = starts[i] + m * d;
-        }
-        &starts[..=buf.dims.len()]
-    } else {
-        offsets_vec = vec![0; buf.dims.len() + 1];
-        for (i, d) in buf.dims.iter().enumerate() {
-            offsets_vec[i + 1] = offsets_vec[i] + m * d;
-        }
-        &offsets_vec
-    };
-    let block = |slot: usize| &buf.jacobian[starts[slot]..starts[slot + 1]];
-    let mut k = 0;
-    for t in targets {
-        let a = block(t.row_slot);
-        for (j, bj) in block(t.col_slot).chunks_exact(m).enumerate() {
-            let first = if t.diagonal { j } else { 0 };
-            for ai in a[first * m..].chunks_exact(m) {
-                buf.products[k] = dot(ai, bj);
-                k += 1;
-            }
-        }
-    }
-    let mut k = 0;
-    for (slot, var) in slots.iter().enumerate() {
-        if var.is_some() {
-            for c in block(slot).chunks_exact(m) {
-                buf.gradient[k] = dot(c, &buf.residual);
-                k += 1;
-            }
-        }
-    }
     Ok(())
 }
 
-/// Factors with up to this many keys are evaluated without allocating views.
-const MAX_INLINE_KEYS: usize = 3;
+/// Fills one block column of `H` (`h`: its value range) and its gradient segment `g` from
+/// the linearised factors: `Σ J_aᵀ J_b` over the column's targets and `Σ J_bᵀ r` over its
+/// factors, each sum in factor order.
+fn assemble_column(
+    s: &Structure,
+    buffers: &[FactorBuffers],
+    col: &structure::Column,
+    h: &mut [f64],
+    g: &mut [f64],
+) {
+    h.fill(0.0);
+    g.fill(0.0);
+    let origin = col.values.start;
+    for &(fi, ti) in &col.targets {
+        let t = &s.targets[fi][ti];
+        let buf = &buffers[fi];
+        let m = buf.residual.len();
+        let a = buf.block(t.row_slot);
+        for (j, bj) in buf.block(t.col_slot).chunks_exact(m).enumerate() {
+            let first = if t.diagonal { j } else { 0 };
+            let base = s.col_starts[t.start + j] - origin;
+            for (out, ai) in h[base..].iter_mut().zip(a[first * m..].chunks_exact(m)) {
+                *out += dot(ai, bj);
+            }
+        }
+    }
+    for &(fi, slot) in &col.gradient {
+        let buf = &buffers[fi];
+        let m = buf.residual.len();
+        for (out, c) in g.iter_mut().zip(buf.block(slot).chunks_exact(m)) {
+            *out += dot(c, &buf.residual);
+        }
+    }
+}
 
 /// Calls `f.evaluate` with `residual` and views of `jacobian` (slot blocks of `m × dims[i]`
 /// side by side, column-major) as its output buffers.

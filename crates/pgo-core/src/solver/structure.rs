@@ -32,6 +32,22 @@ pub(crate) struct BlockTarget {
     pub(crate) start: usize,
 }
 
+/// What one block column of `H` (one free variable, in elimination order) gathers: the
+/// factor products that land in it and the factor gradients of its variable, each list in
+/// factor order, so that columns can be assembled in parallel with every entry summed in the
+/// same order as a serial pass over the factors would.
+#[derive(Clone, Debug)]
+pub(crate) struct Column {
+    /// The free variable.
+    pub(crate) var: usize,
+    /// Its range in the value array of `H` (contiguous: the CSC columns of the variable).
+    pub(crate) values: std::ops::Range<usize>,
+    /// `(factor, index into that factor's targets)` of the blocks in this column.
+    pub(crate) targets: Vec<(usize, usize)>,
+    /// `(factor, key slot)` of the factors on this variable.
+    pub(crate) gradient: Vec<(usize, usize)>,
+}
+
 /// The structure of the normal equations of one graph with one set of fixed variables.
 #[derive(Clone, Debug)]
 pub(crate) struct Structure {
@@ -48,14 +64,15 @@ pub(crate) struct Structure {
     pub(crate) col_ptr: Vec<usize>,
     /// CSC row indices (sorted within each column, the diagonal first).
     pub(crate) row_idx: Vec<usize>,
-    /// Per factor, per key slot: the free-variable index, or `None` for a fixed variable.
-    pub(crate) slots: Vec<Vec<Option<usize>>>,
     /// Per factor: the blocks its products add to.
     pub(crate) targets: Vec<Vec<BlockTarget>>,
     /// Flattened per-column start positions (see [`BlockTarget::start`]).
     pub(crate) col_starts: Vec<usize>,
     /// Position of each diagonal entry of `H` in the value array.
     pub(crate) diagonal: Vec<usize>,
+    /// The block columns in elimination order (their value ranges and gradient segments
+    /// follow one another).
+    pub(crate) columns: Vec<Column>,
 }
 
 impl Structure {
@@ -147,7 +164,7 @@ impl Structure {
                 col_ptr.push(row_idx.len());
             }
         }
-        let targets = slots
+        let targets: Vec<Vec<BlockTarget>> = slots
             .iter()
             .map(|s| {
                 let mut t = Vec::new();
@@ -168,7 +185,39 @@ impl Structure {
                 t
             })
             .collect();
-        Ok(Self { keys, offsets, dims, n, col_ptr, row_idx, slots, targets, col_starts, diagonal })
+        let mut columns: Vec<Column> = order
+            .iter()
+            .map(|&v| Column {
+                var: v,
+                values: col_ptr[offsets[v]]..col_ptr[offsets[v] + dims[v]],
+                targets: Vec::new(),
+                gradient: Vec::new(),
+            })
+            .collect();
+        for (fi, (s, ts)) in slots.iter().zip(&targets).enumerate() {
+            for (ti, t) in ts.iter().enumerate() {
+                if let Some(b) = s[t.col_slot] {
+                    columns[rank[b]].targets.push((fi, ti));
+                }
+            }
+            for (slot, var) in s.iter().enumerate() {
+                if let Some(v) = var {
+                    columns[rank[*v]].gradient.push((fi, slot));
+                }
+            }
+        }
+        Ok(Self {
+            keys,
+            offsets,
+            dims,
+            n,
+            col_ptr,
+            row_idx,
+            targets,
+            col_starts,
+            diagonal,
+            columns,
+        })
     }
 
     /// Number of stored entries of the lower triangle.
