@@ -8,7 +8,7 @@
 //!
 //! Computed once per graph structure; every iteration only refills values.
 
-use std::collections::{BTreeSet, HashMap};
+use std::collections::BTreeSet;
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::sparse::SymbolicSparseColMatRef;
@@ -88,23 +88,23 @@ impl Structure {
                 return Err(PgoError::UnknownFixedVariable { key: *key });
             }
         }
+        // Free variables in key order (`values` iterates sorted), looked up by binary search.
         let mut keys = Vec::new();
         let mut dims = Vec::new();
-        let mut index = HashMap::new();
         for (key, var) in values.iter() {
             if fixed.contains(&key) {
                 continue;
             }
-            index.insert(key, keys.len());
             keys.push(key);
             dims.push(var.dim());
         }
+        let index = |k: &KeyId| keys.binary_search(k).ok();
         let n_vars = keys.len();
         // Free-variable slots of every factor, and the variable adjacency (both directions).
         let mut slots = Vec::with_capacity(graph.len());
         let mut neighbours: Vec<Vec<usize>> = vec![Vec::new(); n_vars];
         for (fi, f) in graph.factors().iter().enumerate() {
-            let s: Vec<Option<usize>> = f.keys().iter().map(|k| index.get(k).copied()).collect();
+            let s: Vec<Option<usize>> = f.keys().iter().map(index).collect();
             let free: Vec<usize> = s.iter().flatten().copied().collect();
             for (i, &a) in free.iter().enumerate() {
                 for &b in &free[..i] {
@@ -138,23 +138,28 @@ impl Structure {
         let mut col_ptr = Vec::with_capacity(n + 1);
         let mut row_idx = Vec::new();
         col_ptr.push(0);
-        let mut block_start: HashMap<(usize, usize), usize> = HashMap::new();
+        // Per block column `b`: its row blocks (`rows[b]`, ascending rank) and, for each, the
+        // offset of its per-column starts in `col_starts`.
+        let mut block_rows: Vec<Vec<(usize, usize)>> = vec![Vec::new(); n_vars];
         let mut col_starts = Vec::new();
         let mut diagonal = vec![0; n];
-        let mut rows: Vec<usize> = Vec::new();
         for &b in &order {
-            rows.clear();
+            let mut rows: Vec<usize> = Vec::with_capacity(neighbours[b].len() + 1);
             rows.push(b);
             rows.extend(neighbours[b].iter().copied().filter(|&a| rank[a] > rank[b]));
             rows[1..].sort_unstable_by_key(|&a| rank[a]);
-            for &a in &rows {
-                block_start.insert((a, b), col_starts.len());
-                col_starts.extend(std::iter::repeat_n(0, dims[b]));
-            }
+            let list: Vec<(usize, usize)> = rows
+                .iter()
+                .map(|&a| {
+                    let start = col_starts.len();
+                    col_starts.extend(std::iter::repeat_n(0, dims[b]));
+                    (a, start)
+                })
+                .collect();
             for j in 0..dims[b] {
-                for &a in &rows {
+                for &(a, start) in &list {
                     let pos = row_idx.len();
-                    col_starts[block_start[&(a, b)] + j] = pos;
+                    col_starts[start + j] = pos;
                     let first = if a == b { j } else { 0 };
                     row_idx.extend(offsets[a] + first..offsets[a] + dims[a]);
                     if a == b {
@@ -163,7 +168,15 @@ impl Structure {
                 }
                 col_ptr.push(row_idx.len());
             }
+            // Sorted by variable for the lookups below.
+            let mut list = list;
+            list.sort_unstable();
+            block_rows[b] = list;
         }
+        let block_start = |a: usize, b: usize| {
+            let list = &block_rows[b];
+            list[list.partition_point(|&(r, _)| r < a)].1
+        };
         let targets: Vec<Vec<BlockTarget>> = slots
             .iter()
             .map(|s| {
@@ -177,7 +190,7 @@ impl Structure {
                                 row_slot: p,
                                 col_slot: q,
                                 diagonal: a == b,
-                                start: block_start[&(*a, *b)],
+                                start: block_start(*a, *b),
                             });
                         }
                     }
