@@ -43,6 +43,12 @@ const BENCHES: &[Bench] = &[
         target: "pgo",
         about: "pgo-core Levenberg-Marquardt on every g2o file under $SLAM_DATA/g2o",
     },
+    Bench {
+        name: "imu",
+        package: "imu-preint",
+        target: "imu",
+        about: "imu-preint: ns per integrated IMU sample, with covariance and bias Jacobians and mean only",
+    },
 ];
 
 /// The default number of measured runs.

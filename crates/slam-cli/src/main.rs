@@ -3,6 +3,7 @@
 
 mod cli;
 mod optimize;
+mod preint;
 
 use std::process::ExitCode;
 
@@ -69,6 +70,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Optimize(args) => optimize::run(args),
+        Command::Preint(args) => preint::run(args),
         other => return not_available(other),
     };
     match result {

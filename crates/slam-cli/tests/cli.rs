@@ -27,8 +27,6 @@ fn help_lists_every_subcommand() {
 #[test]
 fn unbuilt_commands_exit_2_and_name_what_is_missing() {
     let cases: &[(&[&str], &str)] = &[
-        (&["optimize", "x.g2o", "--certify", "--json"], "certification"),
-        (&["preint", "--csv", "x.csv", "--json"], "imu-preint"),
         (
             &[
                 "deskew", "--scan", "s.csv", "--twist", "1", "0", "0", "0", "0", "1", "--out",

@@ -1,0 +1,21 @@
+#![doc = include_str!("../README.md")]
+#![warn(missing_docs)]
+
+pub mod combined;
+pub mod error;
+pub mod factor;
+pub mod interval;
+mod maths;
+pub mod motion;
+pub mod params;
+pub mod preintegrated;
+mod step;
+
+pub use combined::PreintegratedCombinedImu;
+pub use error::PreintError;
+pub use factor::{CombinedImuFactor, ImuFactor};
+pub use interval::validate_samples;
+pub use motion::ImuMotion;
+pub use params::{CombinedParams, ErrorMode, PreintegrationParams};
+pub use preintegrated::{BiasJacobians, Delta, MeanPreintegration, PreintegratedImu};
+pub use step::Scheme;
