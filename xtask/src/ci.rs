@@ -19,6 +19,11 @@ enum Action {
     },
     /// `cargo xtask tidy`, run in this process.
     Tidy,
+    /// A script of the repository, run with `bash`.
+    Script {
+        /// Its path from the workspace root.
+        path: &'static str,
+    },
 }
 
 /// One CI step.
@@ -31,6 +36,9 @@ struct Step {
 
 /// The CI steps, in the order they run.
 const STEPS: &[Step] = &[
+    // The system libraries that some test dependencies link (Clarabel's SDP cone: OpenBLAS),
+    // installed only if missing, so that a fresh machine needs nothing else.
+    Step { name: "sysdeps", action: Action::Script { path: "tools/install-system-deps.sh" } },
     Step {
         name: "fmt",
         action: Action::Cargo { args: &["fmt", "--all", "--", "--check"], env: &[] },
@@ -75,6 +83,7 @@ pub(crate) fn run() -> Result<()> {
         let shown = match step.action {
             Action::Cargo { args, env } => process::display(&command(&root, args, env)),
             Action::Tidy => "cargo xtask tidy (in this process)".to_owned(),
+            Action::Script { path } => format!("bash {path}"),
         };
         eprintln!("\n==> ci step {}/{} `{}`: {shown}", index + 1, STEPS.len(), step.name);
         let step_started = Instant::now();
@@ -107,6 +116,17 @@ fn run_step(root: &Path, step: &Step) -> Result<()> {
             Ok(())
         }
         Action::Tidy => crate::tidy::run(),
+        Action::Script { path } => {
+            let status = Command::new("bash")
+                .arg(root.join(path))
+                .current_dir(root)
+                .status()
+                .context("could not start bash")?;
+            if !status.success() {
+                bail!("{status}");
+            }
+            Ok(())
+        }
     }
 }
 
@@ -131,13 +151,13 @@ mod tests {
     #[test]
     fn steps_run_in_the_documented_order() {
         let names: Vec<_> = STEPS.iter().map(|step| step.name).collect();
-        assert_eq!(names, ["fmt", "clippy", "test", "doc", "tidy"]);
+        assert_eq!(names, ["sysdeps", "fmt", "clippy", "test", "doc", "tidy"]);
         let root = Path::new("/ws");
         let shown: Vec<_> = STEPS
             .iter()
             .filter_map(|step| match step.action {
                 Action::Cargo { args, env } => Some(process::display(&command(root, args, env))),
-                Action::Tidy => None,
+                Action::Tidy | Action::Script { .. } => None,
             })
             .collect();
         assert_eq!(

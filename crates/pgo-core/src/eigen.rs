@@ -157,6 +157,18 @@ const MAX_BLOCK: usize = 16;
 /// Columns whose norm drops below this fraction during orthogonalisation are discarded.
 const DROP_TOL: f64 = 1e-10;
 
+/// A symmetric linear operator `y = A x`: all that [`smallest_eigenvalue_of`] needs of the
+/// matrix, so that matrices which are never formed (SE-Sync's `Q̃ − Λ`, whose translation
+/// part is a Schur complement applied through a sparse Cholesky factor) can be passed too.
+pub trait SymmetricOperator {
+    /// The dimension `n` of the (square) operator.
+    fn dim(&self) -> usize;
+    /// `y = A x` (`x` and `y` of length `n`; `y` is overwritten).
+    fn apply(&self, x: &[f64], y: &mut [f64]);
+    /// An upper bound on `‖A‖₂`, which the stopping tolerance is relative to.
+    fn norm_bound(&self) -> f64;
+}
+
 /// Compressed copy of the matrix with a symmetric mat-vec.
 struct SymCsc {
     n: usize,
@@ -199,6 +211,12 @@ impl SymCsc {
             col_ptr.push(row_idx.len());
         }
         Ok(Self { n: nrows, col_ptr, row_idx, val, storage })
+    }
+}
+
+impl SymmetricOperator for SymCsc {
+    fn dim(&self) -> usize {
+        self.n
     }
 
     /// `y = A x` for the symmetric operator `A` represented by the stored entries.
@@ -256,6 +274,20 @@ impl SymCsc {
             }
         }
         rows.into_iter().fold(0.0, f64::max)
+    }
+}
+
+/// `A x`, refusing a non-finite result (`col`: the column of `x` in its block, for the error).
+fn apply_checked<A: SymmetricOperator + ?Sized>(
+    a: &A,
+    x: &[f64],
+    col: usize,
+) -> Result<Vec<f64>, EigenError> {
+    let mut y = vec![0.0; x.len()];
+    a.apply(x, &mut y);
+    match y.iter().position(|v| !v.is_finite()) {
+        Some(row) => Err(EigenError::NonFinite { row, col, value: y[row] }),
+        None => Ok(y),
     }
 }
 
@@ -357,14 +389,47 @@ pub fn smallest_eigenvalue(
     matrix: SparseColMatRef<'_, usize, f64>,
     options: &EigenOptions,
 ) -> Result<SmallestEigen, EigenError> {
+    check_options(options)?;
+    let a = SymCsc::new(matrix, options.storage)?;
+    smallest_eigenvalue_of(&a, None, options)
+}
+
+fn check_options(options: &EigenOptions) -> Result<(), EigenError> {
     if options.block_size == 0 || options.block_size > MAX_BLOCK {
         return Err(EigenError::InvalidOptions("block_size must be in 1..=16"));
     }
     if !(options.tolerance.is_finite() && options.tolerance > 0.0) {
         return Err(EigenError::InvalidOptions("tolerance must be positive and finite"));
     }
-    let a = SymCsc::new(matrix, options.storage)?;
-    let n = a.n;
+    Ok(())
+}
+
+/// [`smallest_eigenvalue`] of any [`SymmetricOperator`] (the `storage` option does not apply:
+/// the operator is symmetric by contract), optionally preconditioned.
+///
+/// `preconditioner`, when given, is a symmetric positive-definite operator `T ≈ (A − σI)⁻¹`
+/// for a shift `σ` below the wanted eigenvalue: LOBPCG then expands its basis with `T R`
+/// instead of the residuals `R` (Knyazev 2001). The result is still a Rayleigh–Ritz value of
+/// `A` on the trial subspace, so an upper bound on `λ_min`, and the stopping test is still on
+/// `‖Ax − λx‖`; only the speed changes. With an exact shift-and-invert `T`, a handful of
+/// iterations suffice where plain LOBPCG needs thousands on graph Laplacians.
+///
+/// # Errors
+///
+/// [`EigenError::Empty`] for an operator of dimension zero, [`EigenError::InvalidOptions`] as
+/// for [`smallest_eigenvalue`], and [`EigenError::NonFinite`] (with the first non-finite
+/// entry of a product, row and column its position and column index in the block) if the
+/// operator returns NaN or infinity.
+pub fn smallest_eigenvalue_of<A: SymmetricOperator + ?Sized>(
+    a: &A,
+    preconditioner: Option<&dyn SymmetricOperator>,
+    options: &EigenOptions,
+) -> Result<SmallestEigen, EigenError> {
+    check_options(options)?;
+    let n = a.dim();
+    if n == 0 {
+        return Err(EigenError::Empty);
+    }
     let norm_estimate = a.norm_bound();
     let threshold = options.tolerance * norm_estimate;
     let block = options.block_size.min(n);
@@ -378,14 +443,10 @@ pub fn smallest_eigenvalue(
         let v: Vec<f64> = (0..n).map(|_| splitmix(&mut state)).collect();
         push_orthonormal(&mut x, v);
     }
-    let mut ax: Vec<Vec<f64>> = x
-        .iter()
-        .map(|xi| {
-            let mut y = vec![0.0; n];
-            a.apply(xi, &mut y);
-            y
-        })
-        .collect();
+    let mut ax: Vec<Vec<f64>> = Vec::with_capacity(x.len());
+    for (col, xi) in x.iter().enumerate() {
+        ax.push(apply_checked(a, xi, col)?);
+    }
     let (mut theta, coeffs) = rayleigh_ritz(&x, &ax);
     let nx = x.len();
     let new_x: Vec<Vec<f64>> = (0..nx).map(|c| combine(&x, &coeffs, c, 0..nx, n)).collect();
@@ -412,8 +473,25 @@ pub fn smallest_eigenvalue(
             push_orthonormal(&mut basis, xi);
         }
         let nx = basis.len();
-        for r in residuals {
-            push_orthonormal(&mut basis, r);
+        match preconditioner {
+            Some(t) => {
+                for r in &residuals {
+                    let w = apply_checked(t, r, 0)?;
+                    push_orthonormal(&mut basis, w);
+                }
+                // A preconditioned residual inside span(X) says nothing about convergence:
+                // fall back to the residuals themselves.
+                if basis.len() == nx {
+                    for r in residuals {
+                        push_orthonormal(&mut basis, r);
+                    }
+                }
+            }
+            None => {
+                for r in residuals {
+                    push_orthonormal(&mut basis, r);
+                }
+            }
         }
         for pi in p.drain(..) {
             push_orthonormal(&mut basis, pi);
@@ -425,14 +503,10 @@ pub fn smallest_eigenvalue(
             converged = true;
             break;
         }
-        let images: Vec<Vec<f64>> = basis
-            .iter()
-            .map(|q| {
-                let mut y = vec![0.0; n];
-                a.apply(q, &mut y);
-                y
-            })
-            .collect();
+        let mut images: Vec<Vec<f64>> = Vec::with_capacity(basis.len());
+        for (col, q) in basis.iter().enumerate() {
+            images.push(apply_checked(a, q, col)?);
+        }
         let (t, c) = rayleigh_ritz(&basis, &images);
         let k = block.min(m);
         x = (0..k).map(|col| combine(&basis, &c, col, 0..m, n)).collect();
@@ -446,8 +520,7 @@ pub fn smallest_eigenvalue(
     let mut vector = x.swap_remove(0);
     let len = norm(&vector);
     vector.iter_mut().for_each(|v| *v /= len);
-    let mut image = vec![0.0; n];
-    a.apply(&vector, &mut image);
+    let image = apply_checked(a, &vector, 0)?;
     let value = dot(&vector, &image);
     let residual_norm =
         image.iter().zip(&vector).map(|(s, v)| (s - value * v).powi(2)).sum::<f64>().sqrt();

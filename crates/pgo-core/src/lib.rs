@@ -8,9 +8,13 @@ pub mod factors;
 pub mod g2o;
 pub mod init;
 pub mod problem;
+pub mod sesync;
 pub mod solver;
 
 pub use error::PgoError;
 pub use factors::{BetweenFactor, PointObservationFactor, PriorFactor, RangeBearingFactor};
 pub use problem::Problem;
-pub use solver::{IterationInfo, Method, Optimizer, OptimizerOptions, Report};
+pub use solver::{
+    IterationInfo, Marginals, MarginalsTiming, Method, Optimizer, OptimizerOptions, Report,
+    marginal_covariances,
+};

@@ -3,21 +3,19 @@
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use pgo_core::g2o::{QuaternionSemantics, ReadOptions, read_g2o_file, write_g2o_file};
+use pgo_core::g2o::{
+    G2oGraph, QuaternionSemantics, ReadOptions, Vertex, read_g2o_file, write_g2o_file,
+};
 use pgo_core::init::{InitMode as PgoInit, initialize};
+use pgo_core::sesync::{self, SeSyncOptions, SeSyncProblem};
 use pgo_core::{Method, Optimizer, OptimizerOptions, Problem};
 use serde_json::json;
+use slam_core::{LieGroup, Se2, Se3};
 
-use crate::NotAvailable;
 use crate::cli::{G2oSemantics, InitMode, OptimizeArgs, SolverKind};
 
 /// Runs the command; returns the JSON report.
 pub(crate) fn run(args: &OptimizeArgs) -> Result<serde_json::Value> {
-    if args.certify {
-        return Err(
-            NotAvailable { capability: "SE-Sync certification (pgo-core)", issue: 4 }.into()
-        );
-    }
     let options = ReadOptions {
         quaternion_semantics: match args.g2o_semantics {
             G2oSemantics::Gtsam => QuaternionSemantics::Gtsam,
@@ -35,6 +33,7 @@ pub(crate) fn run(args: &OptimizeArgs) -> Result<serde_json::Value> {
         },
     )
     .with_context(|| format!("initial guess for {}", args.input.display()))?;
+    let certificate = if args.certify { Some(certify(&mut graph)?) } else { None };
     let mut problem = Problem::from_g2o(&graph, args.robust)
         .with_context(|| format!("building the problem of {}", args.input.display()))?;
     let optimizer = Optimizer::new(OptimizerOptions {
@@ -77,7 +76,11 @@ pub(crate) fn run(args: &OptimizeArgs) -> Result<serde_json::Value> {
         "optimize_s": optimize_s,
         "converged": report.converged(),
         "termination": format!("{:?}", report.termination),
-        "certified": null,
+        "certified": certificate.as_ref().map(|c| c.certified),
+        "sesync_cost": certificate.as_ref().map(|c| c.cost),
+        "lambda_min": certificate.as_ref().map(|c| c.lambda_min),
+        "certificate_tolerance": certificate.as_ref().map(|c| c.tolerance),
+        "sesync_s": certificate.as_ref().map(|c| c.seconds),
         "init": format!("{:?}", args.init).to_lowercase(),
         "solver": format!("{:?}", args.solver).to_lowercase(),
         "robust": args.robust.to_string(),
@@ -87,4 +90,50 @@ pub(crate) fn run(args: &OptimizeArgs) -> Result<serde_json::Value> {
         "poses_from_odometry": guess.poses_from_odometry,
         "poses_from_spanning_tree": guess.poses_from_spanning_tree,
     }))
+}
+
+/// What `--certify` reports.
+struct Certified {
+    cost: f64,
+    certified: bool,
+    lambda_min: f64,
+    tolerance: f64,
+    seconds: f64,
+}
+
+/// Solves SE-Sync's problem on `graph`, certifies it, and replaces the pose vertices by the
+/// solution (anchored at the gauge pose's current value), so that the geodesic optimisation
+/// starts from it.
+fn certify(graph: &mut G2oGraph) -> Result<Certified> {
+    let start = Instant::now();
+    let problem = SeSyncProblem::from_g2o(graph).context("SE-Sync problem")?;
+    let solution = sesync::solve(&problem, &SeSyncOptions::default()).context("SE-Sync")?;
+    let seconds = start.elapsed().as_secs_f64();
+    let ids = problem.pose_ids();
+    let anchor = ids[0];
+    if let Some(poses) = solution.poses_3d() {
+        let base =
+            graph.vertex(anchor).and_then(Vertex::as_se3).copied().unwrap_or(Se3::identity());
+        for (id, p) in ids.iter().zip(poses) {
+            graph.set_vertex(*id, Vertex::Se3(base.compose(&p)));
+        }
+    } else if let Some(poses) = solution.poses_2d() {
+        let base =
+            graph.vertex(anchor).and_then(Vertex::as_se2).copied().unwrap_or(Se2::identity());
+        for (id, p) in ids.iter().zip(poses) {
+            graph.set_vertex(*id, Vertex::Se2(base.compose(&p)));
+        }
+    }
+    let c = &solution.certificate;
+    eprintln!(
+        "slam optimize: SE-Sync cost {:.9e}, certified {} (λ_min {:.3e}, η {:.3e}) in {:.3} s",
+        solution.cost, c.certified, c.lambda_min, c.tolerance, seconds
+    );
+    Ok(Certified {
+        cost: solution.cost,
+        certified: c.certified,
+        lambda_min: c.lambda_min,
+        tolerance: c.tolerance,
+        seconds,
+    })
 }

@@ -7,10 +7,10 @@
 //! thread count.
 
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
-use faer::linalg::cholesky::llt::factor::LltRegularization;
+use faer::linalg::cholesky::llt::factor::{LltError, LltRegularization};
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::linalg::cholesky::{
-    CholeskySymbolicParams, LltRef, SymbolicCholesky, SymmetricOrdering,
+    CholeskySymbolicParams, LltRef, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
     factorize_symbolic_cholesky,
 };
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
@@ -74,6 +74,11 @@ impl SparseCholesky {
     /// Factorises the matrix with the structure's pattern and `values` (lower triangle).
     /// Returns `false` if it is not numerically positive definite.
     pub(crate) fn factorize(&mut self, values: &[f64]) -> bool {
+        self.factorize_or_pivot(values).is_ok()
+    }
+
+    /// As [`Self::factorize`], but a failure names the column whose pivot was not positive.
+    pub(crate) fn factorize_or_pivot(&mut self, values: &[f64]) -> Result<(), usize> {
         let a = SparseColMatRef::new(self.pattern.as_ref(), values);
         let result = self.symbolic.factorize_numeric_llt::<f64>(
             &mut self.l_values,
@@ -85,7 +90,48 @@ impl SparseCholesky {
             Default::default(),
         );
         self.factored = result.is_ok();
-        self.factored
+        match result {
+            Ok(_) => Ok(()),
+            Err(LltError::NonPositivePivot { index }) => Err(index),
+        }
+    }
+
+    /// The supernodal layout of the factor `L` (see [`FactorLayout`]).
+    pub(crate) fn layout(&self) -> Result<FactorLayout, PgoError> {
+        let SymbolicCholeskyRaw::Supernodal(sym) = self.symbolic.raw() else {
+            // `new` forces the supernodal factorisation.
+            return Err(PgoError::LinearSolver("the Cholesky factor is not supernodal".into()));
+        };
+        let ns = sym.n_supernodes();
+        let mut begin = Vec::with_capacity(ns + 1);
+        begin.extend_from_slice(sym.supernode_begin());
+        begin.push(sym.nrows());
+        let val_ptr = sym.col_ptr_for_val().to_vec();
+        let mut row_ptr = Vec::with_capacity(ns + 1);
+        let mut rows = Vec::new();
+        let mut supernode_of = vec![0; sym.nrows()];
+        row_ptr.push(0);
+        for s in 0..ns {
+            let pattern = sym.supernode(s).pattern();
+            let ncols = begin[s + 1] - begin[s];
+            let sorted = pattern.windows(2).all(|w| w[0] < w[1]);
+            let below = pattern.first().is_none_or(|&r| r >= begin[s + 1]);
+            if !sorted || !below || val_ptr[s + 1] - val_ptr[s] != (ncols + pattern.len()) * ncols {
+                return Err(PgoError::LinearSolver(format!(
+                    "unexpected layout of supernode {s} of the Cholesky factor"
+                )));
+            }
+            rows.extend_from_slice(pattern);
+            row_ptr.push(rows.len());
+            supernode_of[begin[s]..begin[s + 1]].fill(s);
+        }
+        Ok(FactorLayout { begin, row_ptr, rows, val_ptr, supernode_of })
+    }
+
+    /// The values of `L`, laid out as [`FactorLayout`] describes, if the last factorisation
+    /// succeeded; consumes the solver (for computations that overwrite the factor).
+    pub(crate) fn into_l_values(self) -> Option<Vec<f64>> {
+        self.factored.then_some(self.l_values)
     }
 
     /// Solves `A x = rhs` in place with the last successful factorisation.
@@ -98,6 +144,49 @@ impl SparseCholesky {
         let rhs = MatMut::from_column_major_slice_mut(rhs, n, 1);
         llt.solve_in_place_with_conj(Conj::No, rhs, Par::Seq, MemStack::new(&mut self.buffer));
         Ok(())
+    }
+}
+
+/// The supernodal layout of a Cholesky factor `L` (`A = L Lᵀ`, no permutation: the matrix
+/// arrives in its elimination order). Supernode `s` holds the consecutive columns
+/// `begin[s]..begin[s + 1]`; its values are one dense column-major block, at
+/// `val_ptr[s]..val_ptr[s + 1]` of the value array, whose rows are those columns (the
+/// diagonal block, of which only the lower triangle is meaningful) followed by the supernode's
+/// off-diagonal rows `rows[row_ptr[s]..row_ptr[s + 1]]` (ascending, all `≥ begin[s + 1]`).
+#[derive(Clone, Debug)]
+pub(crate) struct FactorLayout {
+    /// First column of each supernode, and `n` at the end.
+    pub(crate) begin: Vec<usize>,
+    /// Start of each supernode's off-diagonal rows in `rows`, and the total at the end.
+    pub(crate) row_ptr: Vec<usize>,
+    /// Off-diagonal row indices of all supernodes.
+    pub(crate) rows: Vec<usize>,
+    /// Start of each supernode's block in the value array, and its length at the end.
+    pub(crate) val_ptr: Vec<usize>,
+    /// The supernode of each column.
+    pub(crate) supernode_of: Vec<usize>,
+}
+
+impl FactorLayout {
+    /// Number of supernodes.
+    pub(crate) fn n_supernodes(&self) -> usize {
+        self.begin.len() - 1
+    }
+
+    /// The off-diagonal rows of supernode `s`.
+    pub(crate) fn pattern(&self, s: usize) -> &[usize] {
+        &self.rows[self.row_ptr[s]..self.row_ptr[s + 1]]
+    }
+
+    /// Position in the value array of the lower-triangle entry `(max(i, j), min(i, j))`, if it
+    /// is in the stored pattern.
+    pub(crate) fn position(&self, i: usize, j: usize) -> Option<usize> {
+        let (i, j) = (i.max(j), i.min(j));
+        let s = self.supernode_of[j];
+        let (b, e) = (self.begin[s], self.begin[s + 1]);
+        let pattern = self.pattern(s);
+        let local = if i < e { i - b } else { e - b + pattern.binary_search(&i).ok()? };
+        Some(self.val_ptr[s] + (j - b) * (e - b + pattern.len()) + local)
     }
 }
 

@@ -9,7 +9,9 @@
 //! `½ Σ ρ(s)`.
 
 mod linear;
+mod marginals;
 mod structure;
+pub use marginals::{Marginals, MarginalsTiming, factorization_seconds, marginal_covariances};
 
 use std::collections::BTreeSet;
 
@@ -227,6 +229,28 @@ impl Optimizer {
             analysis_s,
         })
     }
+}
+
+/// The Gauss–Newton Hessian `H = Σ w JᵀΩJ` of `graph` at `values` with the variables in
+/// `fixed` held constant: the structure (variable layout in elimination order, lower-triangle
+/// CSC pattern) and `H`'s values on that pattern. For the marginal covariances (module
+/// `marginals`), which are blocks of `H⁻¹`.
+pub(crate) fn hessian_at(
+    graph: &FactorGraph,
+    values: &Values,
+    fixed: &BTreeSet<KeyId>,
+    options: &OptimizerOptions,
+) -> Result<(Structure, Vec<f64>), PgoError> {
+    let structure = Structure::new(graph, values, fixed)?;
+    if structure.n == 0 {
+        return Err(PgoError::NothingToOptimize);
+    }
+    let hessian = {
+        let mut engine = Engine::new(graph, values, &structure, options)?;
+        engine.linearize(values)?;
+        std::mem::take(&mut engine.hessian)
+    };
+    Ok((structure, hessian))
 }
 
 impl GraphOptimizer for Optimizer {
