@@ -5,7 +5,8 @@
 //! the file, builds the problem, times `Optimizer::run` (Levenberg–Marquardt, default options,
 //! the file's own initial guess or the odometry/spanning-tree guess), then again with GTSAM's
 //! stopping rule (`gtsam_stopping`: relative and absolute decrease 1e-5, as `pgo_gtsam.py`
-//! runs GTSAM), and prints one JSON line.
+//! runs GTSAM), then SE-Sync's certified solve (`sesync`: its optimum, the certificate and
+//! the time; `null` for graphs with landmarks), and prints one JSON line.
 //! With `--json` the parent prints `{"files": [...]}` as its last line.
 
 use std::path::{Path, PathBuf};
@@ -13,6 +14,7 @@ use std::process::Command;
 use std::time::Instant;
 
 use pgo_core::g2o::{ReadOptions, complete_initial_guess, read_g2o_file};
+use pgo_core::sesync::{self, SeSyncOptions, SeSyncProblem};
 use pgo_core::{Optimizer, OptimizerOptions, Problem};
 use slam_core::graph::RobustKernel;
 
@@ -69,13 +71,29 @@ fn run_file(path: &Path) -> Result<String, String> {
     };
     let (report, optimize_s) = run(OptimizerOptions::default())?;
     let (same_rule, same_rule_s) = run(gtsam_stopping())?;
+    let sesync = match SeSyncProblem::from_g2o(&g) {
+        Ok(p) => {
+            let start = Instant::now();
+            let s = sesync::solve(&p, &SeSyncOptions::default()).map_err(|e| e.to_string())?;
+            format!(
+                "{{\"cost\": {:e}, \"certified\": {}, \"lambda_min\": {:e}, \"tolerance\": {:e}, \
+                 \"solve_s\": {:.6}}}",
+                s.cost,
+                s.certificate.certified,
+                s.certificate.lambda_min,
+                s.certificate.tolerance,
+                start.elapsed().as_secs_f64()
+            )
+        }
+        Err(_) => "null".to_owned(),
+    };
     let name = path.file_stem().and_then(|s| s.to_str()).unwrap_or("?");
     Ok(format!(
         "{{\"file\": \"{name}\", \"vertices\": {}, \"edges\": {}, \"initial_guess\": \"{}\", \
          \"initial_cost\": {:e}, \"final_cost\": {:e}, \"iterations\": {}, \"converged\": {}, \
          \"optimize_s\": {optimize_s:.6}, \"analysis_s\": {:.6}, \"gtsam_stopping\": \
          {{\"final_cost\": {:e}, \"iterations\": {}, \"optimize_s\": {same_rule_s:.6}, \
-         \"analysis_s\": {:.6}}}, \"peak_rss_mb\": {:.1}}}",
+         \"analysis_s\": {:.6}}}, \"sesync\": {sesync}, \"peak_rss_mb\": {:.1}}}",
         g.vertices.len(),
         g.edges.len(),
         guess_name(&guess),

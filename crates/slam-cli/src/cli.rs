@@ -113,6 +113,10 @@ pub(crate) struct OptimizeArgs {
     /// Certify global optimality (SE-Sync).
     #[arg(long)]
     pub(crate) certify: bool,
+    /// Write the marginal covariance of every free variable at the solution here (JSON: per
+    /// vertex id its kind and covariance in the tangent order of architecture.md §4).
+    #[arg(long)]
+    pub(crate) marginals: Option<PathBuf>,
     /// How EDGE_SE3:QUAT information is read: gtsam (GTSAM 4.3's readG2o: re-ordered, not
     /// rescaled) or g2o (g2o's quaternion-error meaning, converted exactly).
     #[arg(long, value_enum, default_value = "gtsam")]

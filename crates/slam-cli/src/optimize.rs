@@ -8,7 +8,7 @@ use pgo_core::g2o::{
 };
 use pgo_core::init::{InitMode as PgoInit, initialize};
 use pgo_core::sesync::{self, SeSyncOptions, SeSyncProblem};
-use pgo_core::{Method, Optimizer, OptimizerOptions, Problem};
+use pgo_core::{Method, Optimizer, OptimizerOptions, Problem, marginal_covariances};
 use serde_json::json;
 use slam_core::{LieGroup, Se2, Se3};
 
@@ -49,6 +49,10 @@ pub(crate) fn run(args: &OptimizeArgs) -> Result<serde_json::Value> {
     let start = Instant::now();
     let report = optimizer.run(&problem.graph, &mut problem.values)?;
     let optimize_s = start.elapsed().as_secs_f64();
+    let marginals_s = match &args.marginals {
+        Some(path) => Some(write_marginals(&problem, &graph, path)?),
+        None => None,
+    };
     if let Some(out) = &args.out {
         problem.store_into(&mut graph)?;
         write_g2o_file(&graph, out).with_context(|| format!("writing {}", out.display()))?;
@@ -81,6 +85,7 @@ pub(crate) fn run(args: &OptimizeArgs) -> Result<serde_json::Value> {
         "lambda_min": certificate.as_ref().map(|c| c.lambda_min),
         "certificate_tolerance": certificate.as_ref().map(|c| c.tolerance),
         "sesync_s": certificate.as_ref().map(|c| c.seconds),
+        "marginals_s": marginals_s,
         "init": format!("{:?}", args.init).to_lowercase(),
         "solver": format!("{:?}", args.solver).to_lowercase(),
         "robust": args.robust.to_string(),
@@ -136,4 +141,34 @@ fn certify(graph: &mut G2oGraph) -> Result<Certified> {
         tolerance: c.tolerance,
         seconds,
     })
+}
+
+/// Computes the marginal covariance of every free variable of `problem` at its values and
+/// writes them to `path` as JSON; returns the seconds it took.
+fn write_marginals(problem: &Problem, graph: &G2oGraph, path: &std::path::Path) -> Result<f64> {
+    let start = Instant::now();
+    let marginals = marginal_covariances(&problem.graph, &problem.values, &problem.fixed, None)
+        .context("marginal covariances")?;
+    let seconds = start.elapsed().as_secs_f64();
+    let entries: Vec<serde_json::Value> = marginals
+        .iter()
+        .map(|(key, cov)| {
+            let kind = match graph.vertex(key.index()) {
+                Some(Vertex::Se2(_)) if key.symbol() == b'x' => "SE2",
+                Some(Vertex::Se3(_)) if key.symbol() == b'x' => "SE3",
+                _ => "XY",
+            };
+            let rows: Vec<Vec<f64>> =
+                (0..cov.nrows()).map(|r| cov.row(r).iter().copied().collect()).collect();
+            json!({ "id": key.index(), "kind": kind, "covariance": rows })
+        })
+        .collect();
+    let doc = json!({
+        "tangent_order": {"SE2": "[vx, vy, omega]", "SE3": "[omega; v]", "XY": "[x, y]"},
+        "fixed": problem.fixed.iter().map(|k| k.index()).collect::<Vec<_>>(),
+        "marginals": entries,
+    });
+    std::fs::write(path, serde_json::to_string_pretty(&doc)? + "\n")
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(seconds)
 }

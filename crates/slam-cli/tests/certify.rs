@@ -1,5 +1,6 @@
 //! `slam optimize --certify`: SE-Sync's cost and certificate in the JSON, the geodesic
-//! optimisation seeded with the certified solution, and landmark graphs refused.
+//! optimisation seeded with the certified solution, landmark graphs refused; and
+//! `--marginals FILE`.
 
 use std::process::Command;
 
@@ -58,4 +59,36 @@ fn certify_refuses_landmark_graphs_naming_the_line() {
     assert_eq!(out.status.code(), Some(1), "{}", String::from_utf8_lossy(&out.stderr));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("line 5") && err.contains("landmark"), "{err}");
+}
+
+#[test]
+fn marginals_are_written_for_every_free_variable() {
+    let input = temp_graph("marginals", LOOP);
+    let path = input.with_file_name("marginals.json");
+    let out = slam(&[
+        "optimize",
+        input.to_str().unwrap(),
+        "--marginals",
+        path.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert!(v["marginals_s"].as_f64().unwrap() >= 0.0);
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).expect("written")).expect("JSON");
+    assert_eq!(doc["fixed"], serde_json::json!([0]));
+    let entries = doc["marginals"].as_array().expect("array");
+    assert_eq!(entries.iter().map(|e| e["id"].as_u64().unwrap()).collect::<Vec<_>>(), [1, 2, 3]);
+    for e in entries {
+        assert_eq!(e["kind"], "SE2");
+        let c: Vec<Vec<f64>> = serde_json::from_value(e["covariance"].clone()).unwrap();
+        assert_eq!(c.len(), 3);
+        for (i, row) in c.iter().enumerate() {
+            assert!(row[i] > 0.0);
+            for (j, x) in row.iter().enumerate() {
+                assert!((x - c[j][i]).abs() <= 1e-15 * x.abs().max(1e-300), "not symmetric");
+            }
+        }
+    }
 }
