@@ -113,71 +113,87 @@ fn so3_generators() -> [SMatrix<f64, 3, 3>; 3] {
     g
 }
 
-impl Factor for SeSyncFactor<Se3> {
-    fn keys(&self) -> &[KeyId] {
-        &self.keys
-    }
-    fn residual_dim(&self) -> usize {
-        12
-    }
-    fn evaluate(
-        &self,
-        values: &Values,
-        mut residual: DVectorViewMut<'_, f64>,
+/// A pose type the chordal term is defined for: its rotation and translation, the generators
+/// of its rotations and where their coefficients and the translation sit in its tangent.
+pub trait ChordalPose: slam_core::graph::Variable {
+    /// `d² + d`.
+    const RESIDUAL_DIM: usize;
+    /// The chordal residual and Jacobians of the edge `xi → xj` (see the module docs).
+    #[doc(hidden)]
+    fn chordal_term(
+        xi: &Self,
+        xj: &Self,
+        edge: &SeSyncEdge,
+        residual: &mut DVectorViewMut<'_, f64>,
         jacobians: Option<&mut [DMatrixViewMut<'_, f64>]>,
-    ) -> Result<(), FactorError> {
-        let xi = values.get(Key::<Se3>::from_id(self.keys[0]))?;
-        let xj = values.get(Key::<Se3>::from_id(self.keys[1]))?;
+    );
+}
+
+impl ChordalPose for Se3 {
+    const RESIDUAL_DIM: usize = 12;
+    fn chordal_term(
+        xi: &Self,
+        xj: &Self,
+        edge: &SeSyncEdge,
+        residual: &mut DVectorViewMut<'_, f64>,
+        jacobians: Option<&mut [DMatrixViewMut<'_, f64>]>,
+    ) {
         chordal::<3>(
             xi.rotation().matrix(),
             xi.translation(),
             xj.rotation().matrix(),
             xj.translation(),
-            &self.edge,
+            edge,
             &so3_generators(),
             &[0, 1, 2],
             &[3, 4, 5],
-            &mut residual,
+            residual,
             jacobians,
         );
-        Ok(())
-    }
-    fn noise_model(&self) -> &NoiseModel {
-        &self.noise
-    }
-    fn robust_kernel(&self) -> RobustKernel {
-        RobustKernel::none()
     }
 }
 
-impl Factor for SeSyncFactor<Se2> {
-    fn keys(&self) -> &[KeyId] {
-        &self.keys
-    }
-    fn residual_dim(&self) -> usize {
-        6
-    }
-    fn evaluate(
-        &self,
-        values: &Values,
-        mut residual: DVectorViewMut<'_, f64>,
+impl ChordalPose for Se2 {
+    const RESIDUAL_DIM: usize = 6;
+    fn chordal_term(
+        xi: &Self,
+        xj: &Self,
+        edge: &SeSyncEdge,
+        residual: &mut DVectorViewMut<'_, f64>,
         jacobians: Option<&mut [DMatrixViewMut<'_, f64>]>,
-    ) -> Result<(), FactorError> {
-        let xi = values.get(Key::<Se2>::from_id(self.keys[0]))?;
-        let xj = values.get(Key::<Se2>::from_id(self.keys[1]))?;
+    ) {
         let generator = SMatrix::<f64, 2, 2>::new(0.0, -1.0, 1.0, 0.0);
         chordal::<2>(
             &xi.rotation().matrix(),
             xi.translation(),
             &xj.rotation().matrix(),
             xj.translation(),
-            &self.edge,
+            edge,
             &[generator],
             &[2],
             &[0, 1],
-            &mut residual,
+            residual,
             jacobians,
         );
+    }
+}
+
+impl<G: ChordalPose> Factor for SeSyncFactor<G> {
+    fn keys(&self) -> &[KeyId] {
+        &self.keys
+    }
+    fn residual_dim(&self) -> usize {
+        G::RESIDUAL_DIM
+    }
+    fn evaluate(
+        &self,
+        values: &Values,
+        mut residual: DVectorViewMut<'_, f64>,
+        jacobians: Option<&mut [DMatrixViewMut<'_, f64>]>,
+    ) -> Result<(), FactorError> {
+        let xi = values.get(Key::<G>::from_id(self.keys[0]))?;
+        let xj = values.get(Key::<G>::from_id(self.keys[1]))?;
+        G::chordal_term(xi, xj, &self.edge, &mut residual, jacobians);
         Ok(())
     }
     fn noise_model(&self) -> &NoiseModel {

@@ -43,7 +43,7 @@ use thiserror::Error;
 
 pub use certificate::Certificate;
 pub use data::{SeSyncEdge, SeSyncProblem};
-pub use factor::SeSyncFactor;
+pub use factor::{ChordalPose, SeSyncFactor};
 
 use crate::eigen::{EigenError, EigenOptions};
 use crate::error::PgoError;
