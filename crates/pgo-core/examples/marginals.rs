@@ -44,6 +44,7 @@ fn run(path: &str) -> Result<(), Box<dyn std::error::Error>> {
     let mut problem = Problem::from_g2o(&g, RobustKernel::none())?;
     let optimizer =
         Optimizer::new(OptimizerOptions::default()).with_fixed(problem.fixed.iter().copied());
+    let initial = problem.values.clone();
     let report = optimizer.run(&problem.graph, &mut problem.values)?;
     println!(
         "{path}: optimised in {} iterations ({:?}), cost {:.9e}; dimension {}, nnz(H) {}, nnz(L) {}",
@@ -60,6 +61,9 @@ fn run(path: &str) -> Result<(), Box<dyn std::error::Error>> {
     let mut factorizations = Vec::with_capacity(RUNS);
     let mut timings: Vec<MarginalsTiming> = Vec::with_capacity(RUNS);
     let mut totals = Vec::with_capacity(RUNS);
+    let mut after = Vec::with_capacity(RUNS);
+    let mut after_linearized = 0;
+    let mut difference = 0.0f64;
     let mut blocks = 0;
     let mut largest = 0.0f64;
     for _ in 0..RUNS {
@@ -74,6 +78,16 @@ fn run(path: &str) -> Result<(), Box<dyn std::error::Error>> {
         totals.push(start.elapsed().as_secs_f64());
         timings.push(m.timing());
         blocks = m.len();
+        // The same marginals at the end of an optimisation from the file's initial guess,
+        // reusing the optimiser's structure, symbolic factorisation and last linearisation.
+        let mut values = initial.clone();
+        let (_, reused) = optimizer.run_with_marginals(&problem.graph, &mut values, None)?;
+        after.push(reused.timing().total_s());
+        after_linearized += usize::from(reused.timing().linearization_s > 0.0);
+        for (key, c) in m.iter() {
+            let r = reused.covariance(key).ok_or("a block is missing")?;
+            difference = difference.max((c - r).amax() / c.amax());
+        }
         largest = m.iter().map(|(_, c)| c.trace()).fold(0.0, f64::max);
     }
     let factorization = median(factorizations);
@@ -102,6 +116,15 @@ fn run(path: &str) -> Result<(), Box<dyn std::error::Error>> {
         "all marginals, whole call:                       {:.3} ms = {:.2} × factorisation",
         1e3 * total,
         total / factorization
+    );
+    let after = median(after);
+    println!(
+        "all marginals after Optimizer::run_with_marginals (factorisation + inversion + \
+         extraction{}): {:.3} ms = {:.2} × factorisation; largest relative difference from the \
+         whole call {difference:.1e}",
+        if after_linearized > 0 { ", one more linearisation" } else { "" },
+        1e3 * after,
+        after / factorization
     );
     Ok(())
 }

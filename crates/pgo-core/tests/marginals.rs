@@ -11,7 +11,10 @@ use std::path::PathBuf;
 use nalgebra::{DMatrix, Point2, Vector2, Vector3, Vector6};
 use pgo_core::g2o::{ReadOptions, complete_initial_guess, read_g2o_file};
 use pgo_core::solver::{Marginals, marginal_covariances};
-use pgo_core::{BetweenFactor, PgoError, PointObservationFactor, Problem, RangeBearingFactor};
+use pgo_core::{
+    BetweenFactor, Method, Optimizer, OptimizerOptions, PgoError, PointObservationFactor, Problem,
+    RangeBearingFactor,
+};
 use proptest::prelude::*;
 use rand::Rng;
 use slam_core::graph::{FactorGraph, Key, KeyId, Linearization, NoiseModel, RobustKernel, Values};
@@ -431,6 +434,67 @@ fn results_do_not_depend_on_the_thread_count() {
     let one = run(1);
     assert_eq!(run(2), one);
     assert_eq!(run(4), one);
+}
+
+/// `Optimizer::run_with_marginals` gives the marginals of `marginal_covariances` at the values
+/// it reached, whether its last linearisation was at the solution or not, for every method.
+#[test]
+fn marginals_after_optimising_equal_those_at_the_solution() {
+    let mut reused_linearisation = 0;
+    for (seed, method) in
+        [Method::LevenbergMarquardt, Method::GaussNewton, Method::Dogleg].into_iter().enumerate()
+    {
+        for (g, v, gauge) in [
+            {
+                let (g, v) = graph2(50, 30, 20 + seed as u64);
+                (g, v, gauge(x2(0).id()))
+            },
+            {
+                let (g, v) = graph3(30, 15, 30 + seed as u64);
+                (g, v, gauge(x3(0).id()))
+            },
+        ] {
+            let options = OptimizerOptions { method, ..OptimizerOptions::default() };
+            let optimizer = Optimizer::new(options).with_fixed(gauge.iter().copied());
+            let mut plain = v.clone();
+            let report = optimizer.run(&g, &mut plain).unwrap();
+            let mut values = v.clone();
+            let (with, m) = optimizer.run_with_marginals(&g, &mut values, None).unwrap();
+            // The optimisation itself is unchanged.
+            assert_eq!(with.final_cost.to_bits(), report.final_cost.to_bits());
+            assert_eq!(with.iterations, report.iterations);
+            let standalone = marginal_covariances(&g, &values, &gauge, None).unwrap();
+            assert_eq!(m.len(), standalone.len());
+            for (key, c) in standalone.iter() {
+                let r = m.covariance(key).unwrap();
+                assert!((c - r).amax() <= 1e-12 * c.amax(), "{method:?} {key}: {c} vs {r}");
+            }
+            reused_linearisation += usize::from(m.timing().linearization_s == 0.0);
+            // Chosen keys.
+            let key = *g.factors()[0].keys().last().unwrap();
+            let (_, one) = optimizer.run_with_marginals(&g, &mut v.clone(), Some(&[key])).unwrap();
+            assert_eq!(one.len(), 1);
+            assert_eq!(one.covariance(key), standalone.covariance(key));
+        }
+    }
+    // At least LM's and dogleg's gradient or predicted-decrease stops reuse the linearisation.
+    eprintln!("runs that reused the last linearisation: {reused_linearisation} of 6");
+}
+
+#[test]
+fn run_with_marginals_checks_the_keys_before_optimising() {
+    let (g, v) = graph2(10, 3, 1);
+    let optimizer = Optimizer::new(OptimizerOptions::default()).with_fixed([x2(0).id()]);
+    let missing = Key::<Se2>::new(b'q', 42).id();
+    let mut values = v.clone();
+    let e = optimizer.run_with_marginals(&g, &mut values, Some(&[missing])).unwrap_err();
+    assert!(matches!(e, PgoError::Input(_)), "{e:?}");
+    assert!(e.to_string().contains(&missing.to_string()), "{e}");
+    assert_eq!(values.get(x2(5)).unwrap().log(), v.get(x2(5)).unwrap().log());
+    // No gauge: the optimisation runs and the marginals are refused.
+    let free = Optimizer::new(OptimizerOptions::default());
+    let e = free.run_with_marginals(&g, &mut v.clone(), None).unwrap_err();
+    assert!(e.to_string().contains("singular"), "{e}");
 }
 
 fn data_dir() -> Option<PathBuf> {

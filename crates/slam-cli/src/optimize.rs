@@ -8,7 +8,7 @@ use pgo_core::g2o::{
 };
 use pgo_core::init::{InitMode as PgoInit, initialize};
 use pgo_core::sesync::{self, SeSyncOptions, SeSyncProblem};
-use pgo_core::{Method, Optimizer, OptimizerOptions, Problem, marginal_covariances};
+use pgo_core::{Marginals, Method, Optimizer, OptimizerOptions, Problem};
 use serde_json::json;
 use slam_core::{LieGroup, Se2, Se3};
 
@@ -47,12 +47,22 @@ pub(crate) fn run(args: &OptimizeArgs) -> Result<serde_json::Value> {
     })
     .with_fixed(problem.fixed.iter().copied());
     let start = Instant::now();
-    let report = optimizer.run(&problem.graph, &mut problem.values)?;
-    let optimize_s = start.elapsed().as_secs_f64();
-    let marginals_s = match &args.marginals {
-        Some(path) => Some(write_marginals(&problem, &graph, path)?),
-        None => None,
+    // With --marginals, the optimiser computes them at the solution, reusing its structure,
+    // symbolic factorisation and (when taken there) its last linearisation.
+    let (report, marginals) = match &args.marginals {
+        Some(_) => {
+            let (report, marginals) = optimizer
+                .run_with_marginals(&problem.graph, &mut problem.values, None)
+                .context("optimising with marginal covariances")?;
+            (report, Some(marginals))
+        }
+        None => (optimizer.run(&problem.graph, &mut problem.values)?, None),
     };
+    let marginals_s = marginals.as_ref().map(|m| m.timing().total_s());
+    let optimize_s = start.elapsed().as_secs_f64() - marginals_s.unwrap_or(0.0);
+    if let (Some(path), Some(marginals)) = (&args.marginals, &marginals) {
+        write_marginals(marginals, &problem, &graph, path)?;
+    }
     if let Some(out) = &args.out {
         problem.store_into(&mut graph)?;
         write_g2o_file(&graph, out).with_context(|| format!("writing {}", out.display()))?;
@@ -143,13 +153,13 @@ fn certify(graph: &mut G2oGraph) -> Result<Certified> {
     })
 }
 
-/// Computes the marginal covariance of every free variable of `problem` at its values and
-/// writes them to `path` as JSON; returns the seconds it took.
-fn write_marginals(problem: &Problem, graph: &G2oGraph, path: &std::path::Path) -> Result<f64> {
-    let start = Instant::now();
-    let marginals = marginal_covariances(&problem.graph, &problem.values, &problem.fixed, None)
-        .context("marginal covariances")?;
-    let seconds = start.elapsed().as_secs_f64();
+/// Writes the marginal covariances of every free variable of `problem` to `path` as JSON.
+fn write_marginals(
+    marginals: &Marginals,
+    problem: &Problem,
+    graph: &G2oGraph,
+    path: &std::path::Path,
+) -> Result<()> {
     let entries: Vec<serde_json::Value> = marginals
         .iter()
         .map(|(key, cov)| {
@@ -170,5 +180,5 @@ fn write_marginals(problem: &Problem, graph: &G2oGraph, path: &std::path::Path) 
     });
     std::fs::write(path, serde_json::to_string_pretty(&doc)? + "\n")
         .with_context(|| format!("writing {}", path.display()))?;
-    Ok(seconds)
+    Ok(())
 }

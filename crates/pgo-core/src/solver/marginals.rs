@@ -239,6 +239,20 @@ pub fn marginal_covariances(
     fixed: &BTreeSet<KeyId>,
     keys: Option<&[KeyId]>,
 ) -> Result<Marginals, PgoError> {
+    check_requested(values, keys)?;
+    let mut timing = MarginalsTiming::default();
+    let clock = Instant::now();
+    let (structure, hessian) = hessian_at(graph, values, fixed, &OptimizerOptions::default())?;
+    timing.linearization_s = clock.elapsed().as_secs_f64();
+
+    let clock = Instant::now();
+    let solver = SparseCholesky::new(&structure)?;
+    timing.symbolic_s = clock.elapsed().as_secs_f64();
+    from_hessian(structure, &hessian, solver, values, fixed, keys, timing)
+}
+
+/// Checks that every requested key is a variable of `values`.
+pub(crate) fn check_requested(values: &Values, keys: Option<&[KeyId]>) -> Result<(), PgoError> {
     if let Some(keys) = keys
         && let Some(key) = keys.iter().find(|k| !values.contains(**k))
     {
@@ -246,24 +260,34 @@ pub fn marginal_covariances(
             "marginal covariance requested for {key}, which is not a variable of the values"
         )));
     }
-    let mut timing = MarginalsTiming::default();
-    let clock = Instant::now();
-    let (structure, hessian) = hessian_at(graph, values, fixed, &OptimizerOptions::default())?;
-    timing.linearization_s = clock.elapsed().as_secs_f64();
+    Ok(())
+}
 
+/// The marginals from an assembled Hessian and a solver whose symbolic factorisation matches
+/// `structure` (fresh, or an optimiser's, whose numeric factor is overwritten): factorises `H`
+/// undamped, inverts on the pattern and extracts the requested blocks. `timing` comes with the
+/// linearisation and symbolic times filled in.
+pub(crate) fn from_hessian(
+    structure: Structure,
+    hessian: &[f64],
+    mut solver: SparseCholesky,
+    values: &Values,
+    fixed: &BTreeSet<KeyId>,
+    keys: Option<&[KeyId]>,
+    mut timing: MarginalsTiming,
+) -> Result<Marginals, PgoError> {
     let clock = Instant::now();
-    let mut solver = SparseCholesky::new(&structure)?;
     let layout = solver.layout()?;
-    timing.symbolic_s = clock.elapsed().as_secs_f64();
+    timing.symbolic_s += clock.elapsed().as_secs_f64();
 
     let clock = Instant::now();
-    let factored = solver.factorize_or_pivot(&hessian);
+    let factored = solver.factorize_or_pivot(hessian);
     timing.factorization_s = clock.elapsed().as_secs_f64();
     if let Err(column) = factored {
         return Err(singular(variable_at(&structure, column)));
     }
     let mut factor = solver.into_l_values().ok_or_else(|| singular(None))?;
-    check_pivots(&structure, &hessian, &layout, &factor)?;
+    check_pivots(&structure, hessian, &layout, &factor)?;
 
     let clock = Instant::now();
     selected_inverse_in_place(&layout, &mut factor)?;

@@ -197,6 +197,39 @@ impl Optimizer {
 
     /// Minimises the cost of `graph` over the free variables of `values`, in place.
     pub fn run(&self, graph: &FactorGraph, values: &mut Values) -> Result<Report, PgoError> {
+        self.run_inner(graph, values, None).map(|(report, _)| report)
+    }
+
+    /// As [`Self::run`], then the marginal covariances of `keys` (`None`: every free variable)
+    /// at the solution, as [`marginal_covariances`] computes them but reusing the optimiser's
+    /// structure analysis, symbolic factorisation and buffers, and its last linearisation when
+    /// it was taken at the solution (LM's and dogleg's gradient and predicted-decrease stops,
+    /// a final rejected step); otherwise `H` is linearised once more. The extra work is then
+    /// one numeric factorisation of `H`, the selected inversion and the extraction
+    /// ([`Marginals::timing`]; its `symbolic_s` is only the reading of the factor's layout).
+    ///
+    /// Errors: those of [`Self::run`]; a requested key that is not in `values`, checked before
+    /// optimising; and those of [`marginal_covariances`].
+    pub fn run_with_marginals(
+        &self,
+        graph: &FactorGraph,
+        values: &mut Values,
+        keys: Option<&[KeyId]>,
+    ) -> Result<(Report, Marginals), PgoError> {
+        marginals::check_requested(values, keys)?;
+        let (report, marginals) = self.run_inner(graph, values, Some(keys))?;
+        let marginals = marginals.ok_or_else(|| {
+            PgoError::LinearSolver("the marginal covariances were not computed".into())
+        })?;
+        Ok((report, marginals))
+    }
+
+    fn run_inner(
+        &self,
+        graph: &FactorGraph,
+        values: &mut Values,
+        marginals: Option<Option<&[KeyId]>>,
+    ) -> Result<(Report, Option<Marginals>), PgoError> {
         let start = std::time::Instant::now();
         let structure = Structure::new(graph, values, &self.fixed)?;
         if structure.n == 0 {
@@ -216,7 +249,7 @@ impl Optimizer {
             Method::GaussNewton => engine.gauss_newton(values, &mut solver, initial_cost)?,
             Method::Dogleg => engine.dogleg(values, &mut solver, initial_cost)?,
         };
-        Ok(Report {
+        let report = Report {
             initial_cost,
             final_cost: outcome.cost,
             iterations: outcome.log.len(),
@@ -227,7 +260,28 @@ impl Optimizer {
             hessian_nnz: structure.nnz(),
             factor_nnz: solver.factor_nnz(),
             analysis_s,
-        })
+        };
+        let Some(keys) = marginals else {
+            return Ok((report, None));
+        };
+        let mut timing = MarginalsTiming::default();
+        if !engine.fresh {
+            let clock = std::time::Instant::now();
+            engine.linearize(values)?;
+            timing.linearization_s = clock.elapsed().as_secs_f64();
+        }
+        let hessian = std::mem::take(&mut engine.hessian);
+        drop(engine);
+        let marginals = marginals::from_hessian(
+            structure,
+            &hessian,
+            solver,
+            values,
+            &self.fixed,
+            keys,
+            timing,
+        )?;
+        Ok((report, Some(marginals)))
     }
 }
 
@@ -290,6 +344,9 @@ struct Engine<'a> {
     damped: Vec<f64>,
     /// Per-factor cost terms of the last cost evaluation.
     costs: Vec<f64>,
+    /// Whether `hessian` and `gradient` are the linearisation at the current values (cleared
+    /// when a step is accepted).
+    fresh: bool,
 }
 
 impl<'a> Engine<'a> {
@@ -325,6 +382,7 @@ impl<'a> Engine<'a> {
             gradient: vec![0.0; structure.n],
             damped: vec![0.0; structure.nnz()],
             costs: vec![0.0; graph.len()],
+            fresh: false,
         })
     }
 
@@ -400,6 +458,7 @@ impl<'a> Engine<'a> {
         } else {
             work.iter_mut().for_each(assemble);
         }
+        self.fresh = true;
         Ok(self.buffers.iter().map(|b| b.cost).sum())
     }
 
@@ -626,6 +685,7 @@ impl<'a> Engine<'a> {
                 }
                 Some((new_cost, step_norm, step_length, used)) => {
                     std::mem::swap(values, &mut trial);
+                    self.fresh = false;
                     log.push(IterationInfo {
                         cost: new_cost,
                         gradient_norm: gnorm,
@@ -668,6 +728,7 @@ impl<'a> Engine<'a> {
             let new_cost = self.cost(&trial)?;
             let step_norm = norm(&delta);
             std::mem::swap(values, &mut trial);
+            self.fresh = false;
             log.push(IterationInfo {
                 cost: new_cost,
                 gradient_norm: gnorm,
@@ -751,6 +812,7 @@ impl<'a> Engine<'a> {
                 }
                 Some((new_cost, step_norm)) => {
                     std::mem::swap(values, &mut trial);
+                    self.fresh = false;
                     log.push(IterationInfo {
                         cost: new_cost,
                         gradient_norm: gnorm,
@@ -897,14 +959,14 @@ fn assemble_column(
     for &(fi, ti) in &col.targets {
         let t = &s.targets[fi][ti];
         let buf = &buffers[fi];
-        let m = buf.residual.len();
-        let a = buf.block(t.row_slot);
-        for (j, bj) in buf.block(t.col_slot).chunks_exact(m).enumerate() {
-            let first = if t.diagonal { j } else { 0 };
-            let base = s.col_starts[t.start + j] - origin;
-            for (out, ai) in h[base..].iter_mut().zip(a[first * m..].chunks_exact(m)) {
-                *out += dot(ai, bj);
-            }
+        let (a, b) = (buf.block(t.row_slot), buf.block(t.col_slot));
+        let bases = s.col_starts[t.start..].iter().map(|c| c - origin);
+        // The common residual sizes with fixed-length dot products (unrolled), the same sums
+        // in the same order as the general case.
+        match buf.residual.len() {
+            3 => add_products(h, bases, a.as_chunks::<3>().0, b.as_chunks::<3>().0, t.diagonal),
+            6 => add_products(h, bases, a.as_chunks::<6>().0, b.as_chunks::<6>().0, t.diagonal),
+            m => add_products(h, bases, a.chunks_exact(m), b.chunks_exact(m), t.diagonal),
         }
     }
     for &(fi, slot) in &col.gradient {
@@ -912,6 +974,26 @@ fn assemble_column(
         let m = buf.residual.len();
         for (out, c) in g.iter_mut().zip(buf.block(slot).chunks_exact(m)) {
             *out += dot(c, &buf.residual);
+        }
+    }
+}
+
+/// Adds the products `J_aᵀ J_b` of one factor's blocks (`a`, `b`: their columns) to the block
+/// of `H` whose CSC columns start at `bases` (relative to the assembled range `h`): column `j`
+/// of `b` against the columns of `a` from the first one on (from the `j`-th for a diagonal
+/// block, whose upper triangle is not stored).
+fn add_products<C: AsRef<[f64]>>(
+    h: &mut [f64],
+    bases: impl Iterator<Item = usize>,
+    a: impl IntoIterator<Item = C, IntoIter: Clone>,
+    b: impl IntoIterator<Item = C>,
+    diagonal: bool,
+) {
+    let a = a.into_iter();
+    for ((j, bj), base) in b.into_iter().enumerate().zip(bases) {
+        let first = if diagonal { j } else { 0 };
+        for (out, ai) in h[base..].iter_mut().zip(a.clone().skip(first)) {
+            *out += dot(ai.as_ref(), bj.as_ref());
         }
     }
 }
