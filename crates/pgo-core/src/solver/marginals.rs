@@ -424,14 +424,16 @@ fn selected_inverse_in_place(layout: &FactorLayout, values: &mut [f64]) -> Resul
         {
             let (l_jj, l_ij) = block.rb().split_at_row(nj);
             invert_lower_triangular(z_mat.rb_mut(), l_jj, Par::Seq);
-            y.clear();
-            y.resize(ni * nj, 0.0);
-            let mut y_mat = MatMut::from_column_major_slice_mut(&mut y, ni, nj);
+            // Overwritten whole by the copy: grown, never cleared.
+            if y.len() < ni * nj {
+                y.resize(ni * nj, 0.0);
+            }
+            let mut y_mat = MatMut::from_column_major_slice_mut(&mut y[..ni * nj], ni, nj);
             y_mat.copy_from(l_ij);
             solve_upper_triangular_in_place(l_jj.transpose(), y_mat.transpose_mut(), Par::Seq);
         }
         let z_mat = z_mat.rb();
-        let y_mat = MatRef::from_column_major_slice(&y, ni, nj);
+        let y_mat = MatRef::from_column_major_slice(&y[..ni * nj], ni, nj);
 
         // Σ_JJ ← Zᵀ Z (lower triangle), overwriting L_JJ.
         let (mut out_jj, mut out_ij) = block.rb_mut().split_at_row_mut(nj);
@@ -448,7 +450,7 @@ fn selected_inverse_in_place(layout: &FactorLayout, values: &mut [f64]) -> Resul
         );
         if ni > 0 {
             gather(layout, done, end, rows, &mut s_ii, &mut local)?;
-            let s_ii = MatRef::from_column_major_slice(&s_ii, ni, ni);
+            let s_ii = MatRef::from_column_major_slice(&s_ii[..ni * ni], ni, ni);
             // Σ_IJ = −Σ_II Y, overwriting L_IJ.
             matmul(out_ij.rb_mut(), Accum::Replace, s_ii, y_mat, -1.0, Par::Seq);
             // Σ_JJ −= Yᵀ Σ_IJ, lower triangle.
@@ -501,8 +503,10 @@ fn gather(
     local: &mut Vec<usize>,
 ) -> Result<(), PgoError> {
     let ni = rows.len();
-    s_ii.clear();
-    s_ii.resize(ni * ni, 0.0);
+    // Every entry is written below (both triangles): grown, never cleared.
+    if s_ii.len() < ni * ni {
+        s_ii.resize(ni * ni, 0.0);
+    }
     let mut p = 0;
     while p < ni {
         let k = layout.supernode_of[rows[p]];
