@@ -61,7 +61,12 @@ const STEPS: &[Step] = &[
     },
     Step {
         name: "test",
-        action: Action::Cargo { args: &["test", "--workspace", "--locked"], env: &[] },
+        // Tests that need a dataset fail instead of skipping when it is missing
+        // (slam_testkit::dataset): the CI machine has ../shared beside the checkout.
+        action: Action::Cargo {
+            args: &["test", "--workspace", "--locked"],
+            env: &[("SLAM_REQUIRE_DATA", "1")],
+        },
     },
     Step {
         name: "doc",
@@ -165,7 +170,7 @@ mod tests {
             [
                 "cargo fmt --all -- --check",
                 "cargo clippy --workspace --all-targets --all-features --locked -- -D warnings",
-                "cargo test --workspace --locked",
+                "SLAM_REQUIRE_DATA=1 cargo test --workspace --locked",
                 "RUSTDOCFLAGS='-D warnings' cargo doc --workspace --no-deps --locked",
             ]
         );

@@ -3,7 +3,7 @@
 //! present (skipped with a printed reason otherwise).
 
 use std::f64::consts::PI;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
 use nalgebra::{Matrix3, Matrix6, SMatrix, Vector2, Vector3, Vector6};
@@ -516,12 +516,6 @@ fn errors_have_lower_case_actionable_messages() {
 // ------------------------------------------------------------------------------------------
 // g2o benchmarks (when $SLAM_DATA is present)
 
-fn data_dir() -> PathBuf {
-    std::env::var_os("SLAM_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/datasets"))
-}
-
 /// A test-only reader of `EDGE_SE3:QUAT` lines: information read as GTSAM's `readG2o` does —
 /// the 21 upper-triangle row-major values in `(x, y, z, qx, qy, qz)` order, permuted to
 /// `[rot; trans]` and not rescaled. Returns the pose count (max index + 1) and the edges.
@@ -606,7 +600,11 @@ fn cost_2d(poses: &[Se2], edges: &[RelativePose2]) -> f64 {
 /// reports the cost of the chordal estimate against the odometry chain.
 #[test]
 fn g2o_3d_benchmarks_start_better_than_odometry() {
-    let dir = data_dir().join("g2o/3d");
+    let root = match slam_testkit::dataset("g2o/3d") {
+        Ok(root) => root,
+        Err(skip) => return eprintln!("{skip}"),
+    };
+    let dir = root.join("g2o/3d");
     if !dir.join("torus3D.g2o").exists() || !dir.join("sphere2500.g2o").exists() {
         println!(
             "skipped: no g2o/3d/torus3D.g2o or sphere2500.g2o under {} (set SLAM_DATA)",
@@ -645,7 +643,11 @@ fn g2o_3d_benchmarks_start_better_than_odometry() {
 /// The same report for the 2-D files (not asserted: informational).
 #[test]
 fn g2o_2d_benchmarks_report() {
-    let dir = data_dir().join("g2o/2d");
+    let root = match slam_testkit::dataset("g2o/2d") {
+        Ok(root) => root,
+        Err(skip) => return eprintln!("{skip}"),
+    };
+    let dir = root.join("g2o/2d");
     if !dir.exists() {
         println!("skipped: no g2o/2d under {} (set SLAM_DATA)", dir.display());
         return;

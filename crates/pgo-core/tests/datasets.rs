@@ -4,26 +4,11 @@
 //! from the chordal initialisation it must be no higher than from odometry, and below GTSAM's
 //! local minimum on torus3D.
 
-use std::path::PathBuf;
-
 use pgo_core::g2o::{ReadOptions, read_g2o_file};
 use pgo_core::init::{InitMode, initialize};
 use pgo_core::{Optimizer, OptimizerOptions, Problem};
 use serde_json::Value;
 use slam_core::graph::RobustKernel;
-
-fn data_dir() -> Option<PathBuf> {
-    let dir = match std::env::var_os("SLAM_DATA") {
-        Some(d) => PathBuf::from(d),
-        None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/datasets"),
-    };
-    if dir.join("g2o").is_dir() {
-        Some(dir)
-    } else {
-        eprintln!("skipped: no g2o datasets at {} (set SLAM_DATA)", dir.display());
-        None
-    }
-}
 
 fn fixture() -> Value {
     serde_json::from_str(include_str!("fixtures/gtsam_lm.json")).expect("valid fixture")
@@ -41,7 +26,10 @@ fn optimize(path: &std::path::Path, mode: InitMode) -> (f64, f64, usize, bool) {
 
 #[test]
 fn final_costs_match_or_beat_gtsam_from_the_same_guess() {
-    let Some(dir) = data_dir() else { return };
+    let dir = match slam_testkit::dataset("g2o") {
+        Ok(root) => root,
+        Err(skip) => return eprintln!("{skip}"),
+    };
     let fx = fixture();
     let files = fx["files"].as_array().expect("files");
     assert_eq!(files.len(), 11);
@@ -71,7 +59,10 @@ fn final_costs_match_or_beat_gtsam_from_the_same_guess() {
 
 #[test]
 fn chordal_initialisation_is_no_worse_than_odometry() {
-    let Some(dir) = data_dir() else { return };
+    let dir = match slam_testkit::dataset("g2o") {
+        Ok(root) => root,
+        Err(skip) => return eprintln!("{skip}"),
+    };
     for name in [
         "g2o/3d/torus3D.g2o",
         "g2o/3d/sphere2500.g2o",

@@ -6,7 +6,6 @@
 //! fixed keys, cross-covariances, determinism, and the errors.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::path::PathBuf;
 
 use nalgebra::{DMatrix, Point2, Vector2, Vector3, Vector6};
 use pgo_core::g2o::{ReadOptions, complete_initial_guess, read_g2o_file};
@@ -497,22 +496,12 @@ fn run_with_marginals_checks_the_keys_before_optimising() {
     assert!(e.to_string().contains("singular"), "{e}");
 }
 
-fn data_dir() -> Option<PathBuf> {
-    let dir = match std::env::var_os("SLAM_DATA") {
-        Some(d) => PathBuf::from(d),
-        None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/datasets"),
-    };
-    if dir.join("g2o").is_dir() {
-        Some(dir)
-    } else {
-        eprintln!("skipped: no g2o datasets at {} (set SLAM_DATA)", dir.display());
-        None
-    }
-}
-
 #[test]
 fn benchmark_graphs_marginals_equal_the_dense_inverse() {
-    let Some(dir) = data_dir() else { return };
+    let dir = match slam_testkit::dataset("g2o") {
+        Ok(root) => root,
+        Err(skip) => return eprintln!("{skip}"),
+    };
     // The small ones: larger benchmarks are too ill-conditioned for a dense reference to be
     // accurate to 1e-9 (on MIT two dense inverses, by Cholesky and by LU, differ by 6e-9), and
     // are checked by the next test.
@@ -556,7 +545,10 @@ fn benchmark_graphs_satisfy_sigma_h_equals_identity() {
     // `joint` provides; the residual is measured against `Σ_u |Σ_vu| |H_uv|`, the scale of the
     // cancellation, so that it is a backward error of the selected inverse (a wrong block
     // makes it O(1)).
-    let Some(dir) = data_dir() else { return };
+    let dir = match slam_testkit::dataset("g2o") {
+        Ok(root) => root,
+        Err(skip) => return eprintln!("{skip}"),
+    };
     for name in ["2d/MIT.g2o", "2d/CSAIL.g2o", "2d/intel.g2o", "2d/M3500.g2o", "3d/sphere2500.g2o"]
     {
         let mut g = read_g2o_file(dir.join("g2o").join(name), &ReadOptions::default()).unwrap();

@@ -2,7 +2,7 @@
 //! wheel on the shared dataset (`$SLAM_DATA/imu/imu_seed0_10s.csv` and its `.gtsam.json`), and
 //! bad rows reported with their line.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Command, Output};
 
 use serde_json::Value;
@@ -68,26 +68,16 @@ const KEYS: [&str; 11] = [
     "d_v_d_bg",
 ];
 
-fn data_dir() -> Option<PathBuf> {
-    let dir = match std::env::var_os("SLAM_DATA") {
-        Some(d) => PathBuf::from(d),
-        None => Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/datasets"),
-    };
-    if dir.join("imu/imu_seed0_10s.csv").is_file() {
-        Some(dir)
-    } else {
-        eprintln!("skipped: no IMU dataset at {} (set SLAM_DATA)", dir.display());
-        None
-    }
-}
-
 fn fmt(x: &Value) -> String {
     x.as_f64().expect("number").to_string()
 }
 
 #[test]
 fn preint_agrees_with_gtsam_on_the_shared_dataset() {
-    let Some(dir) = data_dir() else { return };
+    let dir = match slam_testkit::dataset("imu/imu_seed0_10s.csv") {
+        Ok(root) => root,
+        Err(skip) => return eprintln!("{skip}"),
+    };
     let csv = dir.join("imu/imu_seed0_10s.csv");
     let reference: Value = serde_json::from_str(
         &std::fs::read_to_string(dir.join("imu/imu_seed0_10s.gtsam.json")).expect("readable"),

@@ -1,10 +1,12 @@
 #![doc = include_str!("../README.md")]
 #![warn(missing_docs)]
 
+pub mod data;
 pub mod fd;
 pub mod scenario;
 pub mod strategies;
 
+pub use data::{Skip, data_root, dataset};
 pub use fd::{
     JacobianMismatch, check_factor_jacobians, compare_jacobians, numerical_jacobian,
     numerical_jacobian_manifold,
