@@ -240,15 +240,16 @@ pub(crate) fn simulate_sweep(
                 r = f64::INFINITY;
                 hit = Hit::Nothing;
             }
-            // Both draws are made for every beam so that one beam's outcome never shifts
-            // another's noise.
-            let z = noise::gaussian(&mut rng);
+            // The draws are made for every beam so that one beam's outcome never shifts
+            // another's noise; the Gaussian is only transformed when it is used.
+            let uniforms = noise::gaussian_uniforms(&mut rng);
             let drop = rand::Rng::random::<f64>(&mut rng) < cfg.dropout_probability;
             let measured = if hit == Hit::Nothing {
                 Return::NoReturn
             } else if drop {
                 Return::Dropout
             } else {
+                let z = noise::gaussian_from(uniforms);
                 let noisy = (r + cfg.range_sigma_m * z).max(0.0);
                 let q = cfg.range_resolution_m;
                 // Divide by the exact integer steps per metre so 1 mm steps print as "12.346".

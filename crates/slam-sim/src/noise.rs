@@ -24,8 +24,16 @@ pub(crate) fn stream(seed: u64, stream: u64) -> ChaCha8Rng {
 
 /// A standard normal draw (Box–Muller, cosine branch).
 pub(crate) fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
-    let u1 = 1.0 - rng.random::<f64>(); // (0, 1]
-    let u2: f64 = rng.random();
+    gaussian_from(gaussian_uniforms(rng))
+}
+
+/// The two uniforms a [`gaussian`] draw consumes (`u1` in (0, 1], `u2` in [0, 1)).
+pub(crate) fn gaussian_uniforms(rng: &mut ChaCha8Rng) -> (f64, f64) {
+    (1.0 - rng.random::<f64>(), rng.random())
+}
+
+/// Box–Muller's cosine branch of two uniforms.
+pub(crate) fn gaussian_from((u1, u2): (f64, f64)) -> f64 {
     (-2.0 * u1.ln()).sqrt() * (core::f64::consts::TAU * u2).cos()
 }
 

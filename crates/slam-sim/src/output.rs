@@ -5,6 +5,7 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
+use rayon::prelude::*;
 use serde_json::{Value, json};
 use slam_core::{Measurement, Timestamp};
 
@@ -30,15 +31,15 @@ pub struct Summary {
     pub duration_s: f64,
 }
 
-/// A CSV writer with a fast float formatter.
-struct Csv {
+/// A CSV writer with a fast float formatter, into a file or into memory.
+struct Csv<W: Write> {
     path: PathBuf,
-    out: BufWriter<File>,
+    out: W,
     floats: zmij::Buffer,
     line: Vec<u8>,
 }
 
-impl Csv {
+impl Csv<BufWriter<File>> {
     fn create(dir: &Path, name: &str, header: &str) -> Result<Self, SimError> {
         let path = dir.join(name);
         let file =
@@ -53,6 +54,25 @@ impl Csv {
         csv.end()?;
         Ok(csv)
     }
+    /// Appends rows formatted elsewhere.
+    fn raw(&mut self, bytes: &[u8]) -> Result<(), SimError> {
+        self.out.write_all(bytes).map_err(|source| SimError::Io { path: self.path.clone(), source })
+    }
+}
+
+impl Csv<Vec<u8>> {
+    /// Rows formatted in memory (the sweeps, formatted in parallel).
+    fn memory(capacity: usize) -> Self {
+        Csv {
+            path: PathBuf::new(),
+            out: Vec::with_capacity(capacity),
+            floats: zmij::Buffer::new(),
+            line: Vec::with_capacity(256),
+        }
+    }
+}
+
+impl<W: Write> Csv<W> {
     fn f(&mut self, v: f64) -> &mut Self {
         let v = if v == 0.0 { 0.0 } else { v }; // no "-0.0"
         self.line.extend_from_slice(self.floats.format(v).as_bytes());
@@ -188,6 +208,52 @@ fn meta_json(sim: &Simulation, summary: &Summary) -> Value {
     })
 }
 
+/// A sweep's beam count and its rows of `scans.csv`, `sweeps.csv` and `agents.csv`.
+type FormattedSweep = (usize, [Vec<u8>; 3]);
+
+/// Sweep `index` as rows of `scans.csv`, `sweeps.csv` and `agents.csv`, and its beam count.
+fn format_sweep(
+    sim: &Simulation,
+    index: usize,
+    ids: &[String],
+) -> Result<(usize, [Vec<u8>; 3]), SimError> {
+    let sweep = sim.sweep(index)?;
+    let mut scans = Csv::memory(sweep.beams.len() * 32);
+    let mut sweeps = Csv::memory(256);
+    let mut agents = Csv::memory(64 * sim.world().agents.len());
+    for (k, b) in sweep.beams.iter().enumerate() {
+        scans.t(b.t).c().i(k as i64).c();
+        match b.measured {
+            Return::Range(r) => scans.f(r),
+            Return::NoReturn => scans.s("inf"),
+            Return::Dropout => scans.s("nan"),
+        };
+        scans.c().s(match b.hit {
+            Hit::Nothing => "n",
+            Hit::Segment(_) | Hit::Landmark(_) => "s",
+            Hit::Agent(_) => "m",
+        });
+        scans.c();
+        match b.hit {
+            Hit::Segment(i) => scans.s(&ids[i as usize]),
+            other => scans.s(&object_id(other)),
+        };
+        scans.end()?;
+    }
+    let (first, last) = (sweep.beams[0].t, sweep.beams[sweep.beams.len() - 1].t);
+    let (a, b) =
+        (sim.route().state_at(first).world_from_body, sim.route().state_at(last).world_from_body);
+    sweeps.i(index as i64).c().t(first).c().t(last).c();
+    sweeps.f(a.translation().x).c().f(a.translation().y).c().f(a.angle_rad()).c();
+    sweeps.f(b.translation().x).c().f(b.translation().y).c().f(b.angle_rad()).end()?;
+    let t_s = first.as_secs_f64();
+    for (i, agent) in sim.world().agents.iter().enumerate() {
+        let (p, v) = (agent.position_at(t_s), agent.velocity_at(t_s));
+        agents.t(first).c().i(i as i64).c().f(p.x).c().f(p.y).c().f(v.x).c().f(v.y).end()?;
+    }
+    Ok((sweep.beams.len(), [scans.out, sweeps.out, agents.out]))
+}
+
 /// Writes every file of the folder format.
 pub(crate) fn write_dataset(sim: &Simulation, dir: &Path) -> Result<Summary, SimError> {
     std::fs::create_dir_all(dir)
@@ -203,40 +269,21 @@ pub(crate) fn write_dataset(sim: &Simulation, dir: &Path) -> Result<Summary, Sim
     let mut agents = Csv::create(dir, "agents.csv", "t,agent,x,y,vx,vy")?;
     let ids: Vec<String> =
         (0..sim.world().segments.len()).map(|i| object_id(Hit::Segment(i as u32))).collect();
-    for index in 0..n_sweeps {
-        let sweep = sim.sweep(index)?;
-        for (k, b) in sweep.beams.iter().enumerate() {
-            scans.t(b.t).c().i(k as i64).c();
-            match b.measured {
-                Return::Range(r) => scans.f(r),
-                Return::NoReturn => scans.s("inf"),
-                Return::Dropout => scans.s("nan"),
-            };
-            scans.c().s(match b.hit {
-                Hit::Nothing => "n",
-                Hit::Segment(_) | Hit::Landmark(_) => "s",
-                Hit::Agent(_) => "m",
-            });
-            scans.c();
-            match b.hit {
-                Hit::Segment(i) => scans.s(&ids[i as usize]),
-                other => scans.s(&object_id(other)),
-            };
-            scans.end()?;
-        }
-        beams += sweep.beams.len();
-        let (first, last) = (sweep.beams[0].t, sweep.beams[sweep.beams.len() - 1].t);
-        let (a, b) = (
-            sim.route().state_at(first).world_from_body,
-            sim.route().state_at(last).world_from_body,
-        );
-        sweeps.i(index as i64).c().t(first).c().t(last).c();
-        sweeps.f(a.translation().x).c().f(a.translation().y).c().f(a.angle_rad()).c();
-        sweeps.f(b.translation().x).c().f(b.translation().y).c().f(b.angle_rad()).end()?;
-        let t_s = first.as_secs_f64();
-        for (i, agent) in sim.world().agents.iter().enumerate() {
-            let (p, v) = (agent.position_at(t_s), agent.velocity_at(t_s));
-            agents.t(first).c().i(i as i64).c().f(p.x).c().f(p.y).c().f(v.x).c().f(v.y).end()?;
+    // Sweeps are simulated and formatted in parallel, in chunks, and written in order: each
+    // sweep draws from its own stream, so the bytes do not depend on the thread count.
+    const CHUNK: usize = 64;
+    for chunk_start in (0..n_sweeps).step_by(CHUNK) {
+        let chunk_end = (chunk_start + CHUNK).min(n_sweeps);
+        let formatted: Vec<Result<FormattedSweep, SimError>> = (chunk_start..chunk_end)
+            .into_par_iter()
+            .map(|index| format_sweep(sim, index, &ids))
+            .collect();
+        for item in formatted {
+            let (n_beams, [rows, sweep_row, agent_rows]) = item?;
+            beams += n_beams;
+            scans.raw(&rows)?;
+            sweeps.raw(&sweep_row)?;
+            agents.raw(&agent_rows)?;
         }
     }
     scans.finish()?;
