@@ -227,6 +227,9 @@ pub(crate) struct SimArgs {
     /// Output folder.
     #[arg(long)]
     pub(crate) out: PathBuf,
+    /// Simulated time in seconds (default 600).
+    #[arg(long, default_value_t = 600.0, allow_negative_numbers = true)]
+    pub(crate) duration_s: f64,
 }
 
 /// `slam dataset ...`.

@@ -4,6 +4,7 @@
 mod cli;
 mod optimize;
 mod preint;
+mod sim;
 
 use std::process::ExitCode;
 
@@ -71,6 +72,7 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Optimize(args) => optimize::run(args),
         Command::Preint(args) => preint::run(args),
+        Command::Sim(args) => sim::run(args),
         other => return not_available(other),
     };
     match result {

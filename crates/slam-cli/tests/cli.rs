@@ -35,7 +35,6 @@ fn unbuilt_commands_exit_2_and_name_what_is_missing() {
             "deskew",
         ),
         (&["track", "--scenario", "s.json"], "rfs-cbmember"),
-        (&["sim", "--scenario", "office", "--seed", "1", "--out", "d"], "slam-sim"),
         (&["dataset", "info", "x.clf"], "slam-datasets"),
         (&["eval", "ape", "a.tum", "b.tum", "--align", "se3"], "eval"),
         (&["eval", "rpe", "a.tum", "b.tum"], "eval"),
