@@ -8,7 +8,9 @@ pub mod associate;
 pub mod error;
 pub mod kitti;
 pub mod ospa;
+pub mod plot;
 pub mod relations;
+pub mod report;
 pub mod stats;
 
 pub use accuracy::{ProcessingAccuracy, processing_accuracy};
