@@ -5,6 +5,8 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use slam_core::RobustKernel;
 
+pub(crate) use crate::eval::EvalCommand;
+
 /// LiDAR-inertial SLAM toolkit: pose-graph optimisation, IMU pre-integration, deskew,
 /// CBMeMBer tracking, simulation, evaluation and the full pipeline.
 ///
@@ -60,9 +62,7 @@ impl Command {
             Command::Track(_) => "track",
             Command::Sim(_) => "sim",
             Command::Dataset { command: DatasetCommand::Info(_) } => "dataset info",
-            Command::Eval { command: EvalCommand::Ape(_) } => "eval ape",
-            Command::Eval { command: EvalCommand::Rpe(_) } => "eval rpe",
-            Command::Eval { command: EvalCommand::Relations(_) } => "eval relations",
+            Command::Eval { command } => command.name(),
             Command::Run(_) => "run",
         }
     }
@@ -241,63 +241,6 @@ pub(crate) enum DatasetCommand {
 pub(crate) struct DatasetInfoArgs {
     /// Dataset file or folder.
     pub(crate) path: PathBuf,
-}
-
-/// Trajectory alignment.
-#[derive(Debug, Clone, Copy, ValueEnum)]
-pub(crate) enum Alignment {
-    /// None.
-    None,
-    /// Planar rigid.
-    Se2,
-    /// Rigid.
-    Se3,
-    /// Similarity (rigid and scale).
-    Sim3,
-}
-
-/// `slam eval ...`.
-#[derive(Debug, Subcommand)]
-pub(crate) enum EvalCommand {
-    /// Absolute pose error.
-    Ape(ApeArgs),
-    /// Relative pose error.
-    Rpe(RpeArgs),
-    /// Kümmerle et al. relations error.
-    Relations(RelationsArgs),
-}
-
-/// Arguments of `slam eval ape`.
-#[derive(Debug, Args)]
-pub(crate) struct ApeArgs {
-    /// Reference trajectory.
-    pub(crate) reference: PathBuf,
-    /// Estimated trajectory.
-    pub(crate) estimate: PathBuf,
-    /// Alignment before comparison.
-    #[arg(long, value_enum, default_value = "none")]
-    pub(crate) align: Alignment,
-}
-
-/// Arguments of `slam eval rpe`.
-#[derive(Debug, Args)]
-pub(crate) struct RpeArgs {
-    /// Reference trajectory.
-    pub(crate) reference: PathBuf,
-    /// Estimated trajectory.
-    pub(crate) estimate: PathBuf,
-    /// Frame delta between compared pairs.
-    #[arg(long, default_value_t = 1)]
-    pub(crate) delta: usize,
-}
-
-/// Arguments of `slam eval relations`.
-#[derive(Debug, Args)]
-pub(crate) struct RelationsArgs {
-    /// Relations file.
-    pub(crate) relations: PathBuf,
-    /// Estimated trajectory.
-    pub(crate) estimate: PathBuf,
 }
 
 /// The four model variants of the paper's ablation (architecture.md §5).

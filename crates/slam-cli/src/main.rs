@@ -2,6 +2,7 @@
 #![warn(missing_docs)]
 
 mod cli;
+mod eval;
 mod optimize;
 mod preint;
 
@@ -71,6 +72,7 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Optimize(args) => optimize::run(args),
         Command::Preint(args) => preint::run(args),
+        Command::Eval { command } => eval::run(command),
         other => return not_available(other),
     };
     match result {

@@ -37,9 +37,6 @@ fn unbuilt_commands_exit_2_and_name_what_is_missing() {
         (&["track", "--scenario", "s.json"], "rfs-cbmember"),
         (&["sim", "--scenario", "office", "--seed", "1", "--out", "d"], "slam-sim"),
         (&["dataset", "info", "x.clf"], "slam-datasets"),
-        (&["eval", "ape", "a.tum", "b.tum", "--align", "se3"], "eval"),
-        (&["eval", "rpe", "a.tum", "b.tum"], "eval"),
-        (&["eval", "relations", "r.relations", "b.tum"], "eval"),
         (&["run", "x.clf", "--out", "d"], "slam-pipeline"),
     ];
     for (args, capability) in cases {
