@@ -23,7 +23,7 @@ use slam_core::nalgebra::{Matrix3, Matrix4};
 use slam_core::{LieGroup, Se3, Timestamp, Trajectory};
 
 use crate::align::{AlignOptions, Similarity, alignment};
-use crate::associate::{AssociationOptions, associate};
+use crate::associate::{AssociatedPoses, AssociationOptions, associate};
 use crate::error::EvalError;
 use crate::stats::Statistics;
 
@@ -124,18 +124,21 @@ pub struct PoseErrorResult {
     pub n_estimate_poses: usize,
 }
 
-/// Associates, aligns, and returns the associated poses with the aligned estimate.
+/// Associates, aligns, and returns the associated poses (the estimate aligned) and the
+/// alignment.
 fn prepare(
     reference: &Trajectory<Se3>,
     estimate: &Trajectory<Se3>,
     association: &AssociationOptions,
     align: &AlignOptions,
-) -> Result<(Vec<Se3>, Vec<Se3>, Vec<Timestamp>, Similarity), EvalError> {
+) -> Result<(AssociatedPoses, Similarity), EvalError> {
     let assoc = associate(reference, estimate, association)?;
-    let poses = assoc.poses(reference, estimate);
+    let mut poses = assoc.poses(reference, estimate);
     let sim = alignment(&poses.reference, &poses.estimate, align)?;
-    let aligned = poses.estimate.iter().map(|p| sim.apply(p)).collect();
-    Ok((poses.reference, aligned, poses.stamps, sim))
+    for p in &mut poses.estimate {
+        *p = sim.apply(p);
+    }
+    Ok((poses, sim))
 }
 
 /// APE errors of associated, aligned poses.
@@ -158,7 +161,7 @@ pub fn ape(
     estimate: &Trajectory<Se3>,
     options: &ApeOptions,
 ) -> Result<PoseErrorResult, EvalError> {
-    let (reference_poses, aligned, stamps, sim) =
+    let (AssociatedPoses { reference: reference_poses, estimate: aligned, stamps }, sim) =
         prepare(reference, estimate, &options.association, &options.align)?;
     let errors = ape_errors(&reference_poses, &aligned, options.relation);
     Ok(PoseErrorResult {
@@ -371,7 +374,7 @@ pub fn rpe(
     estimate: &Trajectory<Se3>,
     options: &RpeOptions,
 ) -> Result<PoseErrorResult, EvalError> {
-    let (reference_poses, aligned, stamps, sim) =
+    let (AssociatedPoses { reference: reference_poses, estimate: aligned, stamps }, sim) =
         prepare(reference, estimate, &options.association, &options.align)?;
     if reference_poses.len() < 2 {
         return Err(EvalError::TooFewPoses {

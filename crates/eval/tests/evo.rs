@@ -9,6 +9,9 @@ use eval::{
 };
 use serde_json::Value;
 
+mod common;
+use common::read_tum;
+
 fn fixtures() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/evo")
 }
@@ -59,8 +62,8 @@ fn ape_and_rpe_match_evo() {
         let config = run["config"].as_str().unwrap();
         let evo = &run["evo"];
         let dir = fixtures().join(pair);
-        let reference = slam_datasets::read_tum(&dir.join("ref.tum")).unwrap();
-        let estimate = slam_datasets::read_tum(&dir.join("est.tum")).unwrap();
+        let reference = read_tum(&dir.join("ref.tum"));
+        let estimate = read_tum(&dir.join("est.tum"));
         let extra: Vec<&str> =
             run["extra_args"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
         let scale = extra.contains(&"-s");
@@ -114,8 +117,8 @@ fn evo_refuses_the_first_side_of_the_square_and_so_do_we() {
     // evo 1.38 on square2d with --n_to_align 10: "Degenerate covariance rank, Umeyama alignment
     // is not possible" (the first 10 poses lie on one side of the square).
     let dir = fixtures().join("square2d");
-    let reference = slam_datasets::read_tum(&dir.join("ref.tum")).unwrap();
-    let estimate = slam_datasets::read_tum(&dir.join("ref.tum")).unwrap();
+    let reference = read_tum(&dir.join("ref.tum"));
+    let estimate = read_tum(&dir.join("ref.tum"));
     let options = ApeOptions {
         align: AlignOptions { kind: Alignment::Se3, n_to_align: Some(10) },
         ..Default::default()

@@ -3,9 +3,12 @@
 //! force, processing accuracy, alignment recovery and degenerate alignments, association rules.
 
 use proptest::prelude::*;
+use proptest::test_runner::{FileFailurePersistence, RngSeed};
 use rand::Rng;
 use slam_core::nalgebra::{SVector, Vector2, Vector3};
 use slam_core::{LieGroup, Se3, So3, StampedPose, TimeDelta, Timestamp, Trajectory};
+
+mod common;
 
 use eval::{
     AlignOptions, Alignment, ApeOptions, AssociationOptions, EvalError, Relation, RelationMatching,
@@ -126,10 +129,9 @@ fn carmen_relations_against_a_trajectory_built_from_them() {
         eprintln!("skipped: {} is absent (set SLAM_DATA)", path.display());
         return;
     }
-    let records = slam_datasets::read_relations(&path).unwrap();
-    let rel: Vec<Relation> = records
-        .iter()
-        .map(|r| Relation { t_from: r.t_from, t_to: r.t_to, from_from_to: r.from_from_to })
+    let rel: Vec<Relation> = common::read_relations(&path)
+        .into_iter()
+        .map(|(t_from, t_to, from_from_to)| Relation { t_from, t_to, from_from_to })
         .collect();
     // Breadth-first over the relation graph: every stamp gets a pose composed along a spanning
     // forest (one root per component, placed far apart), so the tree relations hold exactly.
@@ -277,8 +279,20 @@ fn points(max: usize) -> impl Strategy<Value = Vec<Vector2<f64>>> {
     )
 }
 
+/// A fixed seed, and failures recorded in `tests/proptest-regressions/` (to be committed).
+fn config(cases: u32) -> ProptestConfig {
+    ProptestConfig {
+        cases,
+        rng_seed: RngSeed::Fixed(0x5eed_e7a1),
+        failure_persistence: Some(Box::new(FileFailurePersistence::Direct(
+            "tests/proptest-regressions/metrics.txt",
+        ))),
+        ..ProptestConfig::default()
+    }
+}
+
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(200))]
+    #![proptest_config(config(200))]
 
     #[test]
     fn ospa_equals_brute_force(x in points(5), y in points(5), c in 1.0..80.0f64, p in 1.0..3.0f64) {

@@ -3,6 +3,7 @@
 //! panics).
 
 use proptest::prelude::*;
+use proptest::test_runner::{FileFailurePersistence, RngSeed};
 use slam_core::nalgebra::Vector3;
 use slam_core::{LieGroup, Se3, StampedPose, Timestamp, Trajectory};
 use slam_datasets::{
@@ -126,8 +127,20 @@ fn pose3() -> impl Strategy<Value = Se3> {
     slam_testkit::strategies::se3(100.0)
 }
 
+/// A fixed seed, and failures recorded in `tests/proptest-regressions/` (to be committed).
+fn config(cases: u32) -> ProptestConfig {
+    ProptestConfig {
+        cases,
+        rng_seed: RngSeed::Fixed(0x5eed_e7a1),
+        failure_persistence: Some(Box::new(FileFailurePersistence::Direct(
+            "tests/proptest-regressions/formats.txt",
+        ))),
+        ..ProptestConfig::default()
+    }
+}
+
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(64))]
+    #![proptest_config(config(64))]
 
     #[test]
     fn tum_round_trips(poses in prop::collection::vec(pose3(), 1..20), start in -1_000_000_000_000i64..1_000_000_000_000, steps in prop::collection::vec(1i64..10_000_000_000, 20)) {
