@@ -1,4 +1,4 @@
-//! `slam eval ape|rpe|relations`: trajectory metrics through the eval crate (architecture.md §7).
+//! `slam eval ape|rpe|relations|kitti`: trajectory metrics through the eval crate (architecture.md §7).
 //!
 //! Trajectory files are read by content: a `.g2o` file is a pose graph whose vertex `i` becomes
 //! the pose at `i` seconds (as `../shared/tools/reference/gen_g2o.py --gt-tum` stamps its
@@ -11,7 +11,8 @@
 //! n_to_align, scale, alignment, reference_poses, estimate_poses, associated` (RPE also
 //! `n_pairs, delta, delta_unit, all_pairs`; APE with `--accuracy-trans-m` also
 //! `processing_accuracy`); relations `trans_mean, trans_std, rot_mean_deg, rot_std_deg, n` plus
-//! the squared variants and the matching counts. `--report DIR` also writes `report.json`,
+//! the squared variants and the matching counts; kitti `t_err_percent, r_err_deg_per_m, segments,
+//! per_length`. `--report DIR` also writes `report.json`,
 //! `report.md` and the pictures (`trajectory.png/.svg`, `error.png/.svg`) there.
 
 use std::path::{Path, PathBuf};
@@ -37,6 +38,8 @@ pub(crate) enum EvalCommand {
     Rpe(RpeArgs),
     /// Kümmerle et al. 2009 relations error.
     Relations(RelationsArgs),
+    /// KITTI odometry metric (segments of 100-800 m; %, deg/m), frame by frame.
+    Kitti(KittiArgs),
 }
 
 impl EvalCommand {
@@ -46,6 +49,7 @@ impl EvalCommand {
             Self::Ape(_) => "eval ape",
             Self::Rpe(_) => "eval rpe",
             Self::Relations(_) => "eval relations",
+            Self::Kitti(_) => "eval kitti",
         }
     }
 }
@@ -208,12 +212,28 @@ pub(crate) struct RelationsArgs {
     pub(crate) report: Option<PathBuf>,
 }
 
+/// Arguments of `slam eval kitti`.
+#[derive(Debug, Args)]
+pub(crate) struct KittiArgs {
+    /// Ground-truth poses (KITTI, or any trajectory file: its poses in order).
+    pub(crate) reference: PathBuf,
+    /// Estimated poses, one per ground-truth pose.
+    pub(crate) estimate: PathBuf,
+    /// File format of both.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub(crate) format: Format,
+    /// Write report.json and report.md into this folder.
+    #[arg(long)]
+    pub(crate) report: Option<PathBuf>,
+}
+
 /// Runs an eval subcommand; the JSON report.
 pub(crate) fn run(command: &EvalCommand) -> Result<Value> {
     match command {
         EvalCommand::Ape(args) => run_ape(args),
         EvalCommand::Rpe(args) => run_rpe(args),
         EvalCommand::Relations(args) => run_relations(args),
+        EvalCommand::Kitti(args) => run_kitti(args),
     }
 }
 
@@ -435,6 +455,23 @@ fn run_relations(args: &RelationsArgs) -> Result<Value> {
             format!("# Relations error\n\n{}", relations_markdown(&[(&name, &result)])),
         )?;
         v["report_dir"] = json!(dir.display().to_string());
+    }
+    Ok(v)
+}
+
+fn run_kitti(args: &KittiArgs) -> Result<Value> {
+    let poses = |path: &Path| -> Result<Vec<Se3>> {
+        Ok(read_trajectory(path, args.format)?.iter().map(|p| p.pose).collect())
+    };
+    let result = eval::kitti_odometry(&poses(&args.reference)?, &poses(&args.estimate)?)?;
+    let v = eval::report::kitti_json(&result);
+    if let Some(dir) = &args.report {
+        std::fs::create_dir_all(dir).with_context(|| format!("{}", dir.display()))?;
+        std::fs::write(dir.join("report.json"), serde_json::to_string_pretty(&v)?)?;
+        std::fs::write(
+            dir.join("report.md"),
+            format!("# KITTI odometry error\n\n{}", eval::report::kitti_markdown(&result)),
+        )?;
     }
     Ok(v)
 }

@@ -54,9 +54,9 @@ fn missing(command: &Command) -> Missing {
         Command::Dataset { command: DatasetCommand::Info(_) } => {
             ("the dataset readers (slam-datasets)", 8)
         }
-        Command::Eval { command: EvalCommand::Ape(_) | EvalCommand::Rpe(_) } => {
-            ("trajectory metrics (eval)", 9)
-        }
+        Command::Eval {
+            command: EvalCommand::Ape(_) | EvalCommand::Rpe(_) | EvalCommand::Kitti(_),
+        } => ("trajectory metrics (eval)", 9),
         Command::Eval { command: EvalCommand::Relations(_) } => {
             ("the relations metric and its file reader (eval, slam-datasets)", 9)
         }

@@ -238,3 +238,21 @@ fn bad_input_is_a_clear_error() {
     let rel = write(&dir, "far.relations", "50 60 0 0 0 0 0 0\n");
     fails_with(&["eval", "relations", &rel, &good, "--json"], &["none of the 1 relations"]);
 }
+
+#[test]
+fn kitti_metric_on_a_scaled_straight_line() {
+    let dir = temp_dir("kitti");
+    let gt: String = (0..301).map(|k| format!("1 0 0 {k} 0 1 0 0 0 0 1 0\n")).collect();
+    let est: String =
+        (0..301).map(|k| format!("1 0 0 {} 0 1 0 0 0 0 1 0\n", 1.02 * k as f64)).collect();
+    let (g, e) = (write(&dir, "gt.txt", &gt), write(&dir, "est.txt", &est));
+    let v = json_ok(&slam(&["eval", "kitti", &g, &e, "--json"]));
+    // Segments of 100 and 200 m: error 2 % of (L + 1) m over L m.
+    let t = v["t_err_percent"].as_f64().unwrap();
+    assert!(t > 2.0 && t < 2.03, "{v}");
+    assert!(v["r_err_deg_per_m"].as_f64().unwrap().abs() < 1e-9);
+    fails_with(
+        &["eval", "kitti", &g, &write(&dir, "few.txt", "1 0 0 0 0 1 0 0 0 0 1 0\n"), "--json"],
+        &["same length"],
+    );
+}
