@@ -246,6 +246,25 @@ fn accumulated_distances(poses: &[Se3]) -> Vec<f64> {
     out
 }
 
+/// The first `j > i` minimising `|(dist[j] − dist[i]) − d|` (numpy's `argmin` over
+/// `dist[i+1..]`) and that minimum. `dist` never decreases, so the minimiser is next to the
+/// point where `dist[j] − dist[i]` crosses `d`: O(log n) instead of evo's O(n).
+fn nearest_path_index(dist: &[f64], i: usize, d: f64) -> (usize, f64) {
+    let tail = &dist[i + 1..];
+    let err = |j: usize| ((tail[j] - dist[i]) - d).abs();
+    let p = tail.partition_point(|&x| (x - dist[i]) - d < 0.0);
+    let mut best = if p < tail.len() { p } else { tail.len() - 1 };
+    if p > 0 && err(p - 1) <= err(best) {
+        best = p - 1;
+    }
+    // Equal distances (a standing robot): argmin takes the first of them.
+    let first = tail.partition_point(|&x| x < tail[best]);
+    if err(first) == err(best) {
+        best = first;
+    }
+    (i + 1 + best, err(best))
+}
+
 /// evo's `id_pairs_from_delta` (module docs).
 pub fn rpe_pairs(
     poses: &[Se3],
@@ -278,15 +297,7 @@ pub fn rpe_pairs(
             if all_pairs {
                 let dist = accumulated_distances(poses);
                 for i in 0..n.saturating_sub(1) {
-                    let mut best = i + 1;
-                    let mut best_err = f64::INFINITY;
-                    for j in i + 1..n {
-                        let err = ((dist[j] - dist[i]) - d).abs();
-                        if err < best_err {
-                            best_err = err;
-                            best = j;
-                        }
-                    }
+                    let (best, best_err) = nearest_path_index(&dist, i, d);
                     if best_err <= tol {
                         pairs.push((i, best));
                     }
@@ -397,4 +408,33 @@ pub fn rpe(
         n_reference_poses: reference.len(),
         n_estimate_poses: estimate.len(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::nearest_path_index;
+
+    #[test]
+    fn nearest_path_index_equals_a_linear_argmin() {
+        // Distances with stands (repeats) and steps of several sizes.
+        let steps = [0.0, 1.0, 0.0, 0.0, 2.5, 0.5, 0.0, 3.0, 1.0, 1.0, 0.0, 4.0, 0.25];
+        let mut dist: Vec<f64> = vec![0.0];
+        for s in steps {
+            dist.push(dist.last().unwrap() + s);
+        }
+        for d in [0.1f64, 0.5, 1.0, 1.25, 2.0, 3.0, 5.0, 7.5, 100.0] {
+            for i in 0..dist.len() - 1 {
+                let mut best = i + 1;
+                let mut best_err = f64::INFINITY;
+                for j in i + 1..dist.len() {
+                    let e = ((dist[j] - dist[i]) - d).abs();
+                    if e < best_err {
+                        best_err = e;
+                        best = j;
+                    }
+                }
+                assert_eq!(nearest_path_index(&dist, i, d), (best, best_err), "i {i} d {d}");
+            }
+        }
+    }
 }
