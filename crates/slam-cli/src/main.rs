@@ -2,6 +2,7 @@
 #![warn(missing_docs)]
 
 mod cli;
+mod eval;
 mod optimize;
 mod preint;
 mod sim;
@@ -54,9 +55,9 @@ fn missing(command: &Command) -> Missing {
         Command::Dataset { command: DatasetCommand::Info(_) } => {
             ("the dataset readers (slam-datasets)", 8)
         }
-        Command::Eval { command: EvalCommand::Ape(_) | EvalCommand::Rpe(_) } => {
-            ("trajectory metrics (eval)", 9)
-        }
+        Command::Eval {
+            command: EvalCommand::Ape(_) | EvalCommand::Rpe(_) | EvalCommand::Kitti(_),
+        } => ("trajectory metrics (eval)", 9),
         Command::Eval { command: EvalCommand::Relations(_) } => {
             ("the relations metric and its file reader (eval, slam-datasets)", 9)
         }
@@ -73,6 +74,7 @@ fn main() -> ExitCode {
         Command::Optimize(args) => optimize::run(args),
         Command::Preint(args) => preint::run(args),
         Command::Sim(args) => sim::run(args),
+        Command::Eval { command } => eval::run(command),
         other => return not_available(other),
     };
     match result {
