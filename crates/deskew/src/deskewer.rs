@@ -283,6 +283,10 @@ impl<M: MotionModel> Deskewer<M> {
             Buffers::InPlace(p) => (&**p, p.len()),
             Buffers::Into(src, out) => (*src, out.len()),
         };
+        let shared_src: Option<&'b [P]> = match &buffers {
+            Buffers::InPlace(_) => None,
+            Buffers::Into(src, _) => Some(*src),
+        };
         let n_points = src.len();
         if n_points == 0 {
             return Err(DeskewError::EmptySweep);
@@ -293,8 +297,14 @@ impl<M: MotionModel> Deskewer<M> {
         if n_out != n_points {
             return Err(DeskewError::OutputLength { n_points, n_out });
         }
-        times::check_points(src, parallel)
-            .map_err(|(point_idx, value)| DeskewError::NonFiniteCoordinate { point_idx, value })?;
+        // In place, every coordinate is checked before any is written. Into a new buffer, the
+        // table kernel detects non-finite coordinates itself (its padding lane), for free.
+        let checked_by_kernel =
+            matches!((&buffers, self.config.sampling), (Buffers::Into(..), Sampling::Table { .. }));
+        let non_finite = |(point_idx, value)| DeskewError::NonFiniteCoordinate { point_idx, value };
+        if !checked_by_kernel {
+            times::check_points(src, parallel).map_err(non_finite)?;
+        }
         let plan = self.plan(&times, n_points, parallel)?;
         let mut report = DeskewReport {
             n_points,
@@ -317,7 +327,10 @@ impl<M: MotionModel> Deskewer<M> {
                 }
                 report.n_segments = table.n_segments();
                 let visitor = TableVisitor { table: &table, buffers, parallel };
-                times::visit(&times, table.origin(), table.inv_h_ns(), visitor);
+                let finite = times::visit(&times, table.origin(), table.inv_h_ns(), visitor);
+                if let (Some(false), Some(src)) = (finite, shared_src) {
+                    times::check_points(src, false).map_err(non_finite)?;
+                }
             }
             Sampling::PerPoint => {
                 let ref_from_fixed = self
@@ -377,22 +390,26 @@ struct TableVisitor<'a, 'b, P: DeskewPoint> {
 }
 
 impl<P: DeskewPoint> Visitor<P::Scalar> for TableVisitor<'_, '_, P> {
-    type Output = ();
-    fn visit<C: Column<P::Scalar>>(self, items: &[C::Item], column: C) {
+    /// Whether every coordinate was finite (the kernel's padding lane stayed 0).
+    type Output = bool;
+    fn visit<C: Column<P::Scalar>>(self, items: &[C::Item], column: C) -> bool {
         let table = self.table;
-        match (self.buffers, self.parallel) {
+        let finite = match (self.buffers, self.parallel) {
             (Buffers::InPlace(points), false) => table.run_in_place(points, items, column),
             (Buffers::InPlace(points), true) => points
                 .par_chunks_mut(CHUNK)
                 .zip(items.par_chunks(CHUNK))
-                .for_each(|(p, t)| table.run_in_place(p, t, column)),
+                .map(|(p, t)| table.run_in_place(p, t, column))
+                .reduce(|| P::Scalar::ZERO, |a, b| a + b),
             (Buffers::Into(src, dst), false) => table.run_into(src, items, dst, column),
             (Buffers::Into(src, dst), true) => dst
                 .par_chunks_mut(CHUNK)
                 .zip(src.par_chunks(CHUNK))
                 .zip(items.par_chunks(CHUNK))
-                .for_each(|((q, p), t)| table.run_into(p, t, q, column)),
-        }
+                .map(|((q, p), t)| table.run_into(p, t, q, column))
+                .reduce(|| P::Scalar::ZERO, |a, b| a + b),
+        };
+        finite.is_finite()
     }
 }
 

@@ -4,6 +4,8 @@
 use core::fmt::Debug;
 use core::ops::{Add, Mul, Sub};
 
+use wide::{f32x4, f64x4};
+
 mod sealed {
     pub trait Sealed {}
     impl Sealed for f32 {}
@@ -27,6 +29,8 @@ pub trait Scalar:
 {
     /// Zero.
     const ZERO: Self;
+    /// Four lanes of `Self` (SIMD registers: one SSE register for `f32`, two for `f64`).
+    type Lanes: Lanes<Self>;
     /// Rounded from `f64`.
     fn from_f64(v: f64) -> Self;
     /// Exactly from `f32`.
@@ -46,6 +50,7 @@ pub trait Scalar:
 
 impl Scalar for f32 {
     const ZERO: Self = 0.0;
+    type Lanes = f32x4;
     #[inline(always)]
     fn from_f64(v: f64) -> Self {
         v as f32
@@ -73,6 +78,7 @@ impl Scalar for f32 {
 
 impl Scalar for f64 {
     const ZERO: Self = 0.0;
+    type Lanes = f64x4;
     #[inline(always)]
     fn from_f64(v: f64) -> Self {
         v
@@ -96,3 +102,50 @@ impl Scalar for f64 {
         ((x + MAGIC).to_bits() - MAGIC.to_bits()) as usize
     }
 }
+
+/// Four lanes of a [`Scalar`], operated on lane by lane (an implementation detail of the
+/// kernels, public only because [`Scalar`] names it).
+pub trait Lanes<S>:
+    Copy + Send + Sync + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self>
+{
+    /// From four values.
+    fn from_array(values: [S; 4]) -> Self;
+    /// The same value in every lane.
+    fn splat(value: S) -> Self;
+    /// The four values.
+    fn to_array(self) -> [S; 4];
+    /// Lane-wise minimum (either operand for NaN).
+    fn min(self, other: Self) -> Self;
+    /// Lane-wise maximum (either operand for NaN).
+    fn max(self, other: Self) -> Self;
+}
+
+macro_rules! impl_lanes {
+    ($s:ty, $l:ty) => {
+        impl Lanes<$s> for $l {
+            #[inline(always)]
+            fn from_array(values: [$s; 4]) -> Self {
+                <$l>::new(values)
+            }
+            #[inline(always)]
+            fn splat(value: $s) -> Self {
+                <$l>::splat(value)
+            }
+            #[inline(always)]
+            fn to_array(self) -> [$s; 4] {
+                <$l>::to_array(self)
+            }
+            #[inline(always)]
+            fn min(self, other: Self) -> Self {
+                <$l>::fast_min(self, other)
+            }
+            #[inline(always)]
+            fn max(self, other: Self) -> Self {
+                <$l>::fast_max(self, other)
+            }
+        }
+    };
+}
+
+impl_lanes!(f32, f32x4);
+impl_lanes!(f64, f64x4);

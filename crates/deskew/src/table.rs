@@ -21,7 +21,7 @@ use slam_core::{LieGroup, MotionModel, Se3, TimeDelta, Timestamp};
 
 use crate::error::DeskewError;
 use crate::point::{DeskewPoint, Dim};
-use crate::scalar::Scalar;
+use crate::scalar::{Lanes, Scalar};
 
 /// The most segments a table may have (about 200 MB of `f64` coefficients).
 pub const MAX_SEGMENTS: usize = 1 << 20;
@@ -44,7 +44,7 @@ pub struct PoseTable<S: Scalar> {
     /// `ref_from_sensor` at the node times.
     nodes: Vec<Se3>,
     /// Per segment: the columns of `C = [R | p]` then those of `B`, each padded to 4 lanes.
-    coeffs: Vec<[S; 32]>,
+    coeffs: Vec<Segment<S>>,
 }
 
 /// `[R | p]` row-major.
@@ -195,7 +195,7 @@ impl<S: Scalar> PoseTable<S> {
             for i in 0..16 {
                 c[i] = S::from_f64(m[i]);
             }
-            vec![c]
+            vec![Segment(c)]
         } else {
             (0..nodes.len() - 1)
                 .map(|k| {
@@ -207,7 +207,7 @@ impl<S: Scalar> PoseTable<S> {
                         c[i] = S::from_f64(m0[i] - s0 * b);
                         c[16 + i] = S::from_f64(b);
                     }
-                    c
+                    Segment(c)
                 })
                 .collect()
         };
@@ -273,62 +273,77 @@ impl<S: Scalar> PoseTable<S> {
     /// first or last segment, which extrapolates linearly).
     pub fn transform<P: DeskewPoint<Scalar = S>>(&self, t: Timestamp, p: &mut P) {
         let s = S::from_f64(self.coord_of(t));
-        *p = apply(&self.coeffs, s, *p);
+        *p = apply(&self.coeffs, s, *p).0;
     }
 
-    /// The kernel over a chunk, in place.
+    /// The kernel over a chunk, in place. Returns the sum of the padding lane, which is 0
+    /// exactly when every coordinate and coordinate is finite (NaN otherwise).
     #[inline]
-    pub(crate) fn run_in_place<P, C>(&self, points: &mut [P], items: &[C::Item], column: C)
+    pub(crate) fn run_in_place<P, C>(&self, points: &mut [P], items: &[C::Item], column: C) -> S
     where
         P: DeskewPoint<Scalar = S>,
         C: crate::times::Column<S>,
     {
         let coeffs = self.coeffs.as_slice();
+        let mut pad = S::Lanes::splat(S::ZERO);
         for (p, &t) in points.iter_mut().zip(items) {
-            *p = apply(coeffs, column.coord(t), *p);
+            let (q, lanes) = apply(coeffs, column.coord(t), *p);
+            *p = q;
+            pad = pad + lanes;
         }
+        pad.to_array()[3]
     }
 
-    /// The kernel over a chunk, from `src` into `dst`.
+    /// The kernel over a chunk, from `src` into `dst`; returns the padding lane's sum.
     #[inline]
-    pub(crate) fn run_into<P, C>(&self, src: &[P], items: &[C::Item], dst: &mut [P], column: C)
+    pub(crate) fn run_into<P, C>(&self, src: &[P], items: &[C::Item], dst: &mut [P], column: C) -> S
     where
         P: DeskewPoint<Scalar = S>,
         C: crate::times::Column<S>,
     {
         let coeffs = self.coeffs.as_slice();
+        let mut pad = S::Lanes::splat(S::ZERO);
         for ((q, p), &t) in dst.iter_mut().zip(src).zip(items) {
-            *q = apply(coeffs, column.coord(t), *p);
+            let (out, lanes) = apply(coeffs, column.coord(t), *p);
+            *q = out;
+            pad = pad + lanes;
         }
+        pad.to_array()[3]
     }
 }
 
 /// `q = C_k p̄ + s (B_k p̄)` with `k = ⌊s⌋` clamped to the table.
 ///
 /// The segment's coefficients are stored by column (`C`'s four columns, then `B`'s, each
-/// padded to four lanes), so the three rows are computed together: eight lane-wise
-/// multiply-adds that the compiler maps onto SIMD registers without shuffles.
+/// padded to four lanes), so the three rows are computed together in four SIMD lanes. The
+/// padding lane's coefficients are 0, so it holds 0 for finite inputs and NaN otherwise: the
+/// caller sums it to detect non-finite coordinates without a separate pass.
 #[inline(always)]
-fn apply<S: Scalar, P: DeskewPoint<Scalar = S>>(coeffs: &[[S; 32]], s: S, p: P) -> P {
+fn apply<S: Scalar, P: DeskewPoint<Scalar = S>>(
+    coeffs: &[Segment<S>],
+    s: S,
+    p: P,
+) -> (P, S::Lanes) {
     let k = s.segment_index().min(coeffs.len() - 1);
-    let c = &coeffs[k];
+    let c = &coeffs[k].0;
+    let col = |j: usize| S::Lanes::from_array([c[4 * j], c[4 * j + 1], c[4 * j + 2], c[4 * j + 3]]);
     let [x, y, z] = p.xyz();
-    let mut q = [S::ZERO; 4];
-    match P::DIM {
+    let (x, y, z, s) =
+        (S::Lanes::splat(x), S::Lanes::splat(y), S::Lanes::splat(z), S::Lanes::splat(s));
+    let q = match P::DIM {
         Dim::Three => {
-            for i in 0..4 {
-                q[i] = (c[i] * x + c[4 + i] * y + c[8 + i] * z + c[12 + i])
-                    + s * (c[16 + i] * x + c[20 + i] * y + c[24 + i] * z + c[28 + i]);
-            }
+            (col(0) * x + col(1) * y + col(2) * z + col(3))
+                + s * (col(4) * x + col(5) * y + col(6) * z + col(7))
         }
-        Dim::Two => {
-            for i in 0..2 {
-                q[i] = (c[i] * x + c[4 + i] * y + c[12 + i])
-                    + s * (c[16 + i] * x + c[20 + i] * y + c[28 + i]);
-            }
-        }
-    }
+        Dim::Two => (col(0) * x + col(1) * y + col(3)) + s * (col(4) * x + col(5) * y + col(7)),
+    };
+    let r = q.to_array();
     let mut out = p;
-    out.set_xyz([q[0], q[1], q[2]]);
-    out
+    out.set_xyz([r[0], r[1], r[2]]);
+    (out, q)
 }
+
+/// One segment's coefficients, aligned for SIMD loads.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(32))]
+pub(crate) struct Segment<S>(pub(crate) [S; 32]);

@@ -14,7 +14,7 @@ use rayon::prelude::*;
 use slam_core::{TimeDelta, Timestamp};
 
 use crate::error::DeskewError;
-use crate::scalar::Scalar;
+use crate::scalar::{Lanes, Scalar};
 
 /// The points' times, one per point, in the order of the points.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -107,12 +107,8 @@ pub(crate) fn extent<E>(times: &PointTimes<'_>, parallel: bool) -> Result<Extent
                     .ok_or(DeskewError::EmptySweep)?;
             Ok(Extent { min, max })
         }
-        PointTimes::OffsetsF32 { base, offsets_s } => {
-            float_extent(base, offsets_s, parallel, |x| f64::from(*x))
-        }
-        PointTimes::OffsetsF64 { base, offsets_s } => {
-            float_extent(base, offsets_s, parallel, |x| *x)
-        }
+        PointTimes::OffsetsF32 { base, offsets_s } => float_extent(base, offsets_s, parallel),
+        PointTimes::OffsetsF64 { base, offsets_s } => float_extent(base, offsets_s, parallel),
         PointTimes::OffsetsNanos { base, offsets_ns } => {
             let (min, max) = reduce(offsets_ns, parallel, |c| {
                 (c.iter().min().copied(), c.iter().max().copied())
@@ -123,8 +119,8 @@ pub(crate) fn extent<E>(times: &PointTimes<'_>, parallel: bool) -> Result<Extent
                     DeskewError::TimeOutOfRange { point_idx, base, offset_s: f64::from(ns) * 1e-9 },
                 )
             };
-            let max_idx = offsets_ns.iter().position(|x| *x == max).unwrap_or(0);
-            Ok(Extent { min: at(min, 0)?, max: at(max, max_idx)? })
+            let idx = |v: u32| offsets_ns.iter().position(|x| *x == v).unwrap_or(0);
+            Ok(Extent { min: at(min, idx(min))?, max: at(max, idx(max))? })
         }
     }
 }
@@ -155,27 +151,40 @@ fn opt<T: Copy>(a: Option<T>, b: Option<T>, f: impl Fn(T, T) -> T) -> Option<T> 
     }
 }
 
-/// Min, max and finiteness of float offsets in one branch-free pass per chunk.
-fn float_extent<T: Copy + Send + Sync + PartialOrd, E>(
+/// Min, max and finiteness of float offsets in one branch-free pass per chunk, four lanes at
+/// a time (`v − v` is 0 for finite `v` and NaN otherwise).
+fn float_extent<T: Scalar, E>(
     base: Timestamp,
     offsets: &[T],
     parallel: bool,
-    widen: impl Fn(&T) -> f64 + Sync + Send,
 ) -> Result<Extent, DeskewError<E>> {
     if offsets.is_empty() {
         return Err(DeskewError::EmptySweep);
     }
+    let first = T::Lanes::splat(offsets[0]);
     let chunk = |c: &[T]| {
-        let mut lo = f64::INFINITY;
-        let mut hi = f64::NEG_INFINITY;
-        let mut finite = true;
-        for x in c {
-            let v = widen(x);
-            finite &= v.is_finite();
+        let (mut lo, mut hi, mut bad) = (first, first, T::Lanes::splat(T::ZERO));
+        let mut quads = c.chunks_exact(4);
+        for q in &mut quads {
+            let v = T::Lanes::from_array([q[0], q[1], q[2], q[3]]);
             lo = lo.min(v);
             hi = hi.max(v);
+            bad = bad + (v - v);
         }
-        (lo, hi, finite)
+        let (mut lo, mut hi, bad) = (lo.to_array(), hi.to_array(), bad.to_array());
+        let mut finite = bad.iter().all(|b| b.is_finite());
+        for &v in quads.remainder() {
+            finite &= v.is_finite();
+            if v < lo[0] {
+                lo[0] = v;
+            }
+            if v > hi[0] {
+                hi[0] = v;
+            }
+        }
+        let min = lo.iter().fold(lo[0], |m, &v| if v < m { v } else { m });
+        let max = hi.iter().fold(hi[0], |m, &v| if v > m { v } else { m });
+        (min.to_f64(), max.to_f64(), finite)
     };
     let combine =
         |a: (f64, f64, bool), b: (f64, f64, bool)| (a.0.min(b.0), a.1.max(b.1), a.2 & b.2);
@@ -186,12 +195,12 @@ fn float_extent<T: Copy + Send + Sync + PartialOrd, E>(
         offsets.chunks(CHUNK).map(chunk).fold(identity, combine)
     };
     if !finite {
-        let point_idx = offsets.iter().position(|x| !widen(x).is_finite()).unwrap_or(0);
-        return Err(DeskewError::NonFiniteTime { point_idx, value_s: widen(&offsets[point_idx]) });
+        let point_idx = offsets.iter().position(|x| !x.is_finite()).unwrap_or(0);
+        return Err(DeskewError::NonFiniteTime { point_idx, value_s: offsets[point_idx].to_f64() });
     }
     let at = |v: f64| {
         offset_time(base, v).ok_or_else(|| DeskewError::TimeOutOfRange {
-            point_idx: offsets.iter().position(|x| widen(x) == v).unwrap_or(0),
+            point_idx: offsets.iter().position(|x| x.to_f64() == v).unwrap_or(0),
             base,
             offset_s: v,
         })
@@ -210,13 +219,15 @@ pub(crate) fn check_points<P: crate::DeskewPoint>(
     points: &[P],
     parallel: bool,
 ) -> Result<(), (usize, f64)> {
+    // x·0 is 0 for finite x and NaN otherwise; four lanes per point, one add each.
     let chunk_ok = |c: &[P]| {
-        let mut ok = true;
+        let zero = <P::Scalar as Scalar>::Lanes::splat(P::Scalar::ZERO);
+        let mut acc = zero;
         for p in c {
             let [x, y, z] = p.xyz();
-            ok &= x.is_finite() & y.is_finite() & z.is_finite();
+            acc = acc + <P::Scalar as Scalar>::Lanes::from_array([x, y, z, P::Scalar::ZERO]) * zero;
         }
-        ok
+        acc.to_array().iter().all(|v| v.is_finite())
     };
     let ok = if parallel {
         points.par_chunks(CHUNK).all(chunk_ok)
