@@ -15,8 +15,9 @@
 //!   last point's plus 2π, brought into `(α_s + π, α_s + 3π)`: each point's angle is unwrapped
 //!   next to `α_s` until the sweep is half passed (more than π beyond `α_s`), next to `α_e`
 //!   after, and `s = (α − α_s)/(α_e − α_s)`, clamped to `[0, 1]`, gives `start + s · period`.
-//!   A sweep that starts anywhere — at the seam included — gets monotone times; points past a
-//!   full turn (overlap at the seam) get `s = 1`: cut the overlap or use real stamps.
+//!   A sweep that starts anywhere — at the seam included — gets monotone times. A sweep of
+//!   more than one turn (overlap at the seam) is stretched to its last point's angle, which
+//!   compresses its times: cut the overlap or use real stamps.
 
 use slam_core::{TimeDelta, Timestamp};
 

@@ -25,8 +25,14 @@ fn check<M: MotionModel + Clone>(
 ) -> f64 {
     let (points, times) = sweep(4000, 100.0, START, SPAN_NS, seed);
     let segment = TimeDelta::from_nanos(segment_ns);
-    let table = Deskewer::new(model.clone(), DeskewConfig { sampling: Sampling::Table { segment }, ..Default::default() });
-    let exact = Deskewer::new(model.clone(), DeskewConfig { sampling: Sampling::PerPoint, ..Default::default() });
+    let table = Deskewer::new(
+        model.clone(),
+        DeskewConfig { sampling: Sampling::Table { segment }, ..Default::default() },
+    );
+    let exact = Deskewer::new(
+        model.clone(),
+        DeskewConfig { sampling: Sampling::PerPoint, ..Default::default() },
+    );
     let times = PointTimes::Absolute(&times);
     let (mut a, mut b) = (points.clone(), points.clone());
     if reskew {
@@ -56,7 +62,12 @@ impl Clone for ScenarioMotion<AcceleratingScenario> {
 
 impl Clone for SteppedRate {
     fn clone(&self) -> Self {
-        Self { t0: self.t0, period_s: self.period_s, rates: self.rates.clone(), velocity: self.velocity }
+        Self {
+            t0: self.t0,
+            period_s: self.period_s,
+            rates: self.rates.clone(),
+            velocity: self.velocity,
+        }
     }
 }
 

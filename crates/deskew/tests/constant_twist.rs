@@ -31,7 +31,9 @@ fn reference_time(reference: Reference, times: &[Timestamp]) -> Timestamp {
     match reference {
         Reference::Start => lo,
         Reference::End => hi,
-        Reference::Mid => Timestamp::from_nanos(lo.as_nanos() + (hi.as_nanos() - lo.as_nanos()) / 2),
+        Reference::Mid => {
+            Timestamp::from_nanos(lo.as_nanos() + (hi.as_nanos() - lo.as_nanos()) / 2)
+        }
         Reference::At(t) => t,
     }
 }
@@ -41,9 +43,11 @@ fn exact_path_matches_the_matrix_exponential_to_1e_9() {
     let (points, times) = sweep(2000, 120.0, START, SPAN_NS, 1);
     for (k, twist) in twists().iter().enumerate() {
         let anchor = Timestamp::from_nanos(START.as_nanos() - 37_000_000);
-        let model = ConstantVelocity::from_body_twist(twist, anchor, Interpolation::Geodesic).unwrap();
+        let model =
+            ConstantVelocity::from_body_twist(twist, anchor, Interpolation::Geodesic).unwrap();
         for reference in [Reference::Start, Reference::Mid, Reference::End, Reference::At(anchor)] {
-            let config = DeskewConfig { reference, sampling: Sampling::PerPoint, ..Default::default() };
+            let config =
+                DeskewConfig { reference, sampling: Sampling::PerPoint, ..Default::default() };
             let deskewer = Deskewer::new(model, config);
             let mut out = points.clone();
             let report = deskewer.deskew_in_place(&mut out, PointTimes::Absolute(&times)).unwrap();
@@ -69,13 +73,18 @@ fn a_planar_circle_matches_its_closed_form() {
     let twist = Vector6::new(0.0, 0.0, w, v, 0.0, 0.0);
     let model = ConstantVelocity::from_body_twist(&twist, START, Interpolation::Geodesic).unwrap();
     let (points, times) = sweep(500, 60.0, START, SPAN_NS, 2);
-    let config = DeskewConfig { reference: Reference::Start, sampling: Sampling::PerPoint, ..Default::default() };
+    let config = DeskewConfig {
+        reference: Reference::Start,
+        sampling: Sampling::PerPoint,
+        ..Default::default()
+    };
     let mut out = points.clone();
     Deskewer::new(model, config).deskew_in_place(&mut out, PointTimes::Absolute(&times)).unwrap();
     for ((p, q), t) in points.iter().zip(&out).zip(&times) {
         let tau = t.seconds_since(START);
         let (c, s) = ((w * tau).cos(), (w * tau).sin());
-        let expected = [c * p[0] - s * p[1] + v / w * s, s * p[0] + c * p[1] + v / w * (1.0 - c), p[2]];
+        let expected =
+            [c * p[0] - s * p[1] + v / w * s, s * p[0] + c * p[1] + v / w * (1.0 - c), p[2]];
         assert!(dist(*q, expected) <= 1e-9, "{q:?} vs {expected:?}");
     }
 }
@@ -84,20 +93,31 @@ fn a_planar_circle_matches_its_closed_form() {
 fn table_path_is_within_the_bound_and_the_bound_is_sharp() {
     let (points, times) = sweep(20_000, 100.0, START, SPAN_NS, 3);
     for twist in twists() {
-        let model = ConstantVelocity::from_body_twist(&twist, START, Interpolation::Geodesic).unwrap();
+        let model =
+            ConstantVelocity::from_body_twist(&twist, START, Interpolation::Geodesic).unwrap();
         for segment_ns in [250_000, 1_000_000, 7_000_000] {
             let segment = TimeDelta::from_nanos(segment_ns);
-            let table = Deskewer::new(model, DeskewConfig { sampling: Sampling::Table { segment }, ..Default::default() });
-            let exact = Deskewer::new(model, DeskewConfig { sampling: Sampling::PerPoint, ..Default::default() });
+            let table = Deskewer::new(
+                model,
+                DeskewConfig { sampling: Sampling::Table { segment }, ..Default::default() },
+            );
+            let exact = Deskewer::new(
+                model,
+                DeskewConfig { sampling: Sampling::PerPoint, ..Default::default() },
+            );
             let times = PointTimes::Absolute(&times);
             let (mut a, mut b) = (points.clone(), points.clone());
             table.deskew_in_place(&mut a, times).unwrap();
             exact.deskew_in_place(&mut b, times).unwrap();
             let mut worst_ratio = 0.0f64;
             for ((p, qa), qb) in points.iter().zip(&a).zip(&b) {
-                let bound = table_error_bound(&model.motion_bounds(), segment_ns as f64 * 1e-9, norm(*p));
+                let bound =
+                    table_error_bound(&model.motion_bounds(), segment_ns as f64 * 1e-9, norm(*p));
                 let err = dist(*qa, *qb);
-                assert!(err <= bound * (1.0 + 1e-9) + 1e-12 * (1.0 + norm(*p)), "{err:e} > {bound:e}");
+                assert!(
+                    err <= bound * (1.0 + 1e-9) + 1e-12 * (1.0 + norm(*p)),
+                    "{err:e} > {bound:e}"
+                );
                 if bound > 1e-12 {
                     worst_ratio = worst_ratio.max(err / bound);
                 }
@@ -119,7 +139,9 @@ fn a_fine_table_reaches_1e_9() {
     let (points, times) = sweep(3000, 50.0, START, SPAN_NS, 4);
     let mut out = points.clone();
     let config = DeskewConfig { sampling: Sampling::Table { segment }, ..Default::default() };
-    let report = Deskewer::new(model, config).deskew_in_place(&mut out, PointTimes::Absolute(&times)).unwrap();
+    let report = Deskewer::new(model, config)
+        .deskew_in_place(&mut out, PointTimes::Absolute(&times))
+        .unwrap();
     assert_eq!(report.n_segments, 10_000);
     let t_ref = reference_time(Reference::End, &times);
     for ((p, q), t) in points.iter().zip(&out).zip(&times) {
@@ -130,13 +152,19 @@ fn a_fine_table_reaches_1e_9() {
 
 #[test]
 fn kiss_icp_prior_is_exp_of_s_minus_one_times_log_delta() {
-    let delta = Se3::new(So3::exp(&Vector3::new(0.01, -0.02, 0.06)), Vector3::new(1.1, 0.05, -0.02));
+    let delta =
+        Se3::new(So3::exp(&Vector3::new(0.01, -0.02, 0.06)), Vector3::new(1.1, 0.05, -0.02));
     let end = Timestamp::from_nanos(START.as_nanos() + SPAN_NS);
-    let model = ConstantVelocity::from_relative_motion(&delta, START, end, Interpolation::Geodesic).unwrap();
+    let model = ConstantVelocity::from_relative_motion(&delta, START, end, Interpolation::Geodesic)
+        .unwrap();
     let (points, mut times) = sweep(400, 80.0, START, SPAN_NS, 5);
     times[0] = START;
     times[1] = end;
-    let config = DeskewConfig { reference: Reference::End, sampling: Sampling::PerPoint, ..Default::default() };
+    let config = DeskewConfig {
+        reference: Reference::End,
+        sampling: Sampling::PerPoint,
+        ..Default::default()
+    };
     let mut out = points.clone();
     Deskewer::new(model, config).deskew_in_place(&mut out, PointTimes::Absolute(&times)).unwrap();
     let log = delta.log();
@@ -153,8 +181,10 @@ fn geodesic_and_decoupled_differ_by_the_sagitta() {
     let end = Timestamp::from_nanos(START.as_nanos() + SPAN_NS);
     let twist = Vector6::new(0.0, 0.0, 0.5, 10.0, 0.0, 0.0);
     let delta = Se3::exp(&(twist * 0.1));
-    let geo = ConstantVelocity::from_relative_motion(&delta, START, end, Interpolation::Geodesic).unwrap();
-    let dec = ConstantVelocity::from_relative_motion(&delta, START, end, Interpolation::Decoupled).unwrap();
+    let geo = ConstantVelocity::from_relative_motion(&delta, START, end, Interpolation::Geodesic)
+        .unwrap();
+    let dec = ConstantVelocity::from_relative_motion(&delta, START, end, Interpolation::Decoupled)
+        .unwrap();
     let mid = Timestamp::from_nanos(START.as_nanos() + SPAN_NS / 2);
     let (a, b) = (geo.fixed_from_sensor(mid).unwrap(), dec.fixed_from_sensor(mid).unwrap());
     let gap = (a.translation() - b.translation()).norm();
@@ -168,7 +198,8 @@ fn geodesic_and_decoupled_differ_by_the_sagitta() {
         assert!(e.rotation().between(delta.rotation()).log().norm() < 1e-12);
     }
     // Decoupled from a twist: constant angular rate, velocity constant in the anchor frame.
-    let dec_twist = ConstantVelocity::from_body_twist(&twist, START, Interpolation::Decoupled).unwrap();
+    let dec_twist =
+        ConstantVelocity::from_body_twist(&twist, START, Interpolation::Decoupled).unwrap();
     let p = dec_twist.fixed_from_sensor(mid).unwrap();
     assert!((p.translation() - Vector3::new(0.5, 0.0, 0.0)).norm() < 1e-12);
     assert!((p.rotation().log() - Vector3::new(0.0, 0.0, 0.025)).norm() < 1e-12);
@@ -181,9 +212,12 @@ fn a_given_reference_time_outside_the_sweep_is_allowed() {
     let (points, times) = sweep(300, 30.0, START, SPAN_NS, 6);
     let node = Timestamp::from_nanos(START.as_nanos() + 250_000_000);
     for sampling in [Sampling::PerPoint, Sampling::default()] {
-        let config = DeskewConfig { reference: Reference::At(node), sampling, ..Default::default() };
+        let config =
+            DeskewConfig { reference: Reference::At(node), sampling, ..Default::default() };
         let mut out = points.clone();
-        Deskewer::new(model, config).deskew_in_place(&mut out, PointTimes::Absolute(&times)).unwrap();
+        Deskewer::new(model, config)
+            .deskew_in_place(&mut out, PointTimes::Absolute(&times))
+            .unwrap();
         for ((p, q), t) in points.iter().zip(&out).zip(&times) {
             let expected = apply4(&expm_twist(&twist, t.seconds_since(node)), *p);
             assert!(dist(*q, expected) <= 1e-4);

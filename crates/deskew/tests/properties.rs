@@ -27,7 +27,8 @@ fn reference() -> impl Strategy<Value = Reference> {
 fn sampling() -> impl Strategy<Value = Sampling> {
     prop_oneof![
         Just(Sampling::PerPoint),
-        (10_000i64..5_000_000).prop_map(|ns| Sampling::Table { segment: TimeDelta::from_nanos(ns) }),
+        (10_000i64..5_000_000)
+            .prop_map(|ns| Sampling::Table { segment: TimeDelta::from_nanos(ns) }),
     ]
 }
 

@@ -80,13 +80,23 @@ impl MotionModel for SteppedRate {
 
 /// A deterministic sweep: `n` points within `radius` (m), times spread over `span_ns` from
 /// `start` (unsorted: a pseudo-random permutation of a uniform grid).
-pub fn sweep(n: usize, radius: f64, start: Timestamp, span_ns: i64, seed: u64) -> (Vec<[f64; 3]>, Vec<Timestamp>) {
+pub fn sweep(
+    n: usize,
+    radius: f64,
+    start: Timestamp,
+    span_ns: i64,
+    seed: u64,
+) -> (Vec<[f64; 3]>, Vec<Timestamp>) {
     use rand::Rng;
     let mut rng = slam_testkit::rng(seed);
     let points = (0..n)
         .map(|_| {
             let r = radius * rng.random_range(0.05..1.0f64);
-            let v = Vector3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+            let v = Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            );
             let v = if v.norm() < 1e-3 { Vector3::x() } else { v.normalize() } * r;
             [v.x, v.y, v.z]
         })
@@ -94,7 +104,9 @@ pub fn sweep(n: usize, radius: f64, start: Timestamp, span_ns: i64, seed: u64) -
     let times = (0..n)
         .map(|i| {
             let k = (i * 7919) % n.max(1);
-            Timestamp::from_nanos(start.as_nanos() + (k as i128 * span_ns as i128 / (n.max(2) - 1) as i128) as i64)
+            Timestamp::from_nanos(
+                start.as_nanos() + (k as i128 * span_ns as i128 / (n.max(2) - 1) as i128) as i64,
+            )
         })
         .collect();
     (points, times)
