@@ -205,6 +205,10 @@ pub(crate) struct DeskewArgs {
     /// Output CSV.
     #[arg(long)]
     pub(crate) out: PathBuf,
+    /// Use a pose table with segments of this many seconds (fast, within deskew's documented
+    /// bound) instead of the exact pose at every point.
+    #[arg(long)]
+    pub(crate) segment: Option<f64>,
 }
 
 /// Arguments of `slam track`.

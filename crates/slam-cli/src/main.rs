@@ -2,6 +2,7 @@
 #![warn(missing_docs)]
 
 mod cli;
+mod deskew;
 mod optimize;
 mod preint;
 
@@ -71,6 +72,7 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Optimize(args) => optimize::run(args),
         Command::Preint(args) => preint::run(args),
+        Command::Deskew(args) => deskew::run(args),
         other => return not_available(other),
     };
     match result {

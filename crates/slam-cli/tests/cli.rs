@@ -27,13 +27,6 @@ fn help_lists_every_subcommand() {
 #[test]
 fn unbuilt_commands_exit_2_and_name_what_is_missing() {
     let cases: &[(&[&str], &str)] = &[
-        (
-            &[
-                "deskew", "--scan", "s.csv", "--twist", "1", "0", "0", "0", "0", "1", "--out",
-                "o.csv",
-            ],
-            "deskew",
-        ),
         (&["track", "--scenario", "s.json"], "rfs-cbmember"),
         (&["sim", "--scenario", "office", "--seed", "1", "--out", "d"], "slam-sim"),
         (&["dataset", "info", "x.clf"], "slam-datasets"),
