@@ -49,6 +49,14 @@ const BENCHES: &[Bench] = &[
         target: "imu",
         about: "imu-preint: ns per integrated IMU sample, with covariance and bias Jacobians and mean only",
     },
+    // In slam-cli, the composition root: its IMU rows deskew with imu-preint's motion, and
+    // deskew may not depend on imu-preint.
+    Bench {
+        name: "deskew",
+        package: "slam-cli",
+        target: "deskew",
+        about: "deskew: points per second, constant-velocity and IMU pose tables, 2-D and 3-D, one and all threads",
+    },
 ];
 
 /// The default number of measured runs.

@@ -111,6 +111,15 @@ pub struct DeskewReport {
     pub n_segments: usize,
 }
 
+/// A deskewed [`TimedScan`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct DeskewedScan {
+    /// The points in the sensor frame at the reference time, in the scan's order.
+    pub points: Vec<Point3<f64>>,
+    /// What the call did.
+    pub report: DeskewReport,
+}
+
 /// Deskews sweeps with the motion model `M` ([module docs](self)).
 #[derive(Clone, Debug)]
 pub struct Deskewer<M> {
@@ -187,14 +196,11 @@ impl<M: MotionModel> Deskewer<M> {
     }
 
     /// Deskews a [`TimedScan`] into new points (serially).
-    pub fn deskew_scan(
-        &self,
-        scan: &TimedScan,
-    ) -> Result<(Vec<Point3<f64>>, DeskewReport), DeskewError<M::Error>> {
+    pub fn deskew_scan(&self, scan: &TimedScan) -> Result<DeskewedScan, DeskewError<M::Error>> {
         let times: Vec<Timestamp> = scan.points.iter().map(|p| p.t).collect();
         let mut points: Vec<Point3<f64>> = scan.points.iter().map(|p| p.p_in_sensor).collect();
         let report = self.deskew_in_place(&mut points, PointTimes::Absolute(&times))?;
-        Ok((points, report))
+        Ok(DeskewedScan { points, report })
     }
 
     /// The pose table this deskewer would use for a sweep with `times` (serial validation).

@@ -15,7 +15,7 @@ pub mod times;
 
 pub use bound::{MotionBounds, table_error_bound};
 pub use constant_velocity::ConstantVelocity;
-pub use deskewer::{DeskewConfig, DeskewReport, Deskewer, Reference, Sampling, Span};
+pub use deskewer::{DeskewConfig, DeskewReport, DeskewedScan, Deskewer, Reference, Sampling, Span};
 pub use error::{ConstantVelocityError, CsvError, DeskewError, SynthesisError};
 pub use interpolation::{Interpolation, interpolate};
 pub use point::{DeskewPoint, Dim};

@@ -152,7 +152,7 @@ fn opt<T: Copy>(a: Option<T>, b: Option<T>, f: impl Fn(T, T) -> T) -> Option<T> 
 }
 
 /// Min, max and finiteness of float offsets in one branch-free pass per chunk, four lanes at
-/// a time (`v − v` is 0 for finite `v` and NaN otherwise).
+/// a time (`v·0` is 0 for finite `v` and NaN otherwise).
 fn float_extent<T: Scalar, E>(
     base: Timestamp,
     offsets: &[T],
@@ -162,14 +162,15 @@ fn float_extent<T: Scalar, E>(
         return Err(DeskewError::EmptySweep);
     }
     let first = T::Lanes::splat(offsets[0]);
+    let zero = T::Lanes::splat(T::ZERO);
     let chunk = |c: &[T]| {
-        let (mut lo, mut hi, mut bad) = (first, first, T::Lanes::splat(T::ZERO));
+        let (mut lo, mut hi, mut bad) = (first, first, zero);
         let mut quads = c.chunks_exact(4);
         for q in &mut quads {
             let v = T::Lanes::from_array([q[0], q[1], q[2], q[3]]);
             lo = lo.min(v);
             hi = hi.max(v);
-            bad = bad + (v - v);
+            bad = bad + v * zero;
         }
         let (mut lo, mut hi, bad) = (lo.to_array(), hi.to_array(), bad.to_array());
         let mut finite = bad.iter().all(|b| b.is_finite());

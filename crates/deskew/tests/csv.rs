@@ -88,7 +88,7 @@ proptest! {
         let bad = bad % n;
         let mut lines = vec!["t,x,y,z".to_owned()];
         for k in 0..n {
-            let mut fields = vec![format!("{}.5", k), "1".into(), "2".into(), "3".into()];
+            let mut fields = [format!("{}.5", k), "1".into(), "2".into(), "3".into()];
             if k == bad {
                 fields[column] = junk.clone();
             }

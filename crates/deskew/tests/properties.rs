@@ -167,7 +167,7 @@ proptest! {
         }
         // nalgebra points and a TimedScan give the same.
         let scan = slam_core::TimedScan::new(START, points.iter().zip(&times).map(|(p, t)| slam_core::TimedPoint { t: *t, p_in_sensor: common::p3(*p) }).collect()).unwrap();
-        let (from_scan, _) = d.deskew_scan(&scan).unwrap();
+        let from_scan = d.deskew_scan(&scan).unwrap().points;
         for (a, b) in from_scan.iter().zip(&reference_out) {
             prop_assert_eq!([a.x, a.y, a.z], *b);
         }
