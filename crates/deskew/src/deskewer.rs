@@ -73,7 +73,7 @@ pub enum Sampling {
         segment: TimeDelta,
     },
     /// The model queried at every point's own time, in `f64`: exact, and as slow as the model
-    /// (about 100 ns per point for the constant-velocity model).
+    /// (100–200 ns per point for the constant-velocity model).
     PerPoint,
 }
 

@@ -9,10 +9,11 @@
 //! `s = (t − g₀)/h`, segment `k = ⌊s⌋` (clamped to the table) holds the affine map
 //! `A(s) = C_k + s·B_k`, the linear blend of its two end nodes' `3 × 4` matrices `[R | p]`:
 //! `B_k = (M_{k+1} − M_k)/(σ_{k+1} − σ_k)`, `C_k = M_k − σ_k B_k` with `σ` the nodes'
-//! coordinates. Per point: one multiply-add for `s`, a truncation for `k`, and
-//! `q = C_k p̄ + s (B_k p̄)` — 21 multiplies and 21 adds for a 3-D point, 10 and 10 for a planar
-//! one — with the coefficients of the segment (256 bytes in `f64`, 128 in `f32`) read from a
-//! table that stays in L1 (a 100 ms sweep with 1 ms segments is 101 segments).
+//! coordinates. Per point: one multiply-add for `s`, a magic-number rounding for `k` (no
+//! search, no branch) and `q = C_k p̄ + s (B_k p̄)` with the segment's columns as four-lane
+//! vectors (the three rows and a padding lane at once: 8 vector multiplies and 8 adds, one SSE
+//! register per column in `f32`, two in `f64`). The coefficients (128 bytes per segment in
+//! `f32`, 256 in `f64`) stay in L1: a 100 ms sweep with 1 ms segments is 100 segments.
 //!
 //! Blending does not keep `A(s)` a rotation; its error against the true pose is bounded in
 //! [`crate::bound`].
