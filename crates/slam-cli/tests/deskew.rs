@@ -188,3 +188,74 @@ fn bad_input_names_the_file_and_line() {
     ]);
     assert_eq!(out.status.code(), Some(1));
 }
+
+/// The composition the pipeline uses: deskew with imu-preint's IMU-propagated motion. Ideal
+/// 200 Hz samples of a constant-twist drive reproduce `Exp((t − t_ref)·ξ)·p` up to the IMU
+/// integration's own discretisation, and the pose table stays within its bound (B1) of the
+/// exact per-point poses.
+#[test]
+fn deskews_with_imu_preint_motion() {
+    use deskew::bound::{MotionBounds, table_error_bound};
+    use deskew::{DeskewConfig, Deskewer, PointTimes, Sampling};
+    use imu_preint::{ImuMotion, PreintegrationParams, Scheme};
+    use slam_core::nalgebra::{Vector3, Vector6};
+    use slam_core::{ImuBias, LieGroup, Se3, TimeDelta, Timestamp};
+    use slam_testkit::scenario::{ConstantTwistScenario, Scenario};
+
+    let (w, v) = (Vector3::new(0.0, 0.0, 0.5), Vector3::new(10.0, 0.0, 0.0));
+    let scenario = ConstantTwistScenario { omega_body: w, v_body: v, start: Se3::identity() };
+    let gravity = Vector3::new(0.0, 0.0, -9.81);
+    let t0 = Timestamp::from_nanos(1_000_000_000);
+    let samples: Vec<_> =
+        (0..=24).map(|k| scenario.imu_sample(t0, k as f64 * 0.005, &gravity)).collect();
+    let params = PreintegrationParams::z_up(9.81, 2e-3, 1.7e-4, 1e-4).expect("valid");
+    let (start, end) = (Timestamp::from_nanos(1_005_000_000), Timestamp::from_nanos(1_105_000_000));
+    let state = scenario.nav_state(start.seconds_since(t0));
+    let motion =
+        ImuMotion::new(&params, Scheme::Manifold, &ImuBias::zero(), &state, &samples, start, end)
+            .expect("the samples cover the sweep");
+
+    let n = 5000;
+    let points: Vec<[f64; 3]> = (0..n)
+        .map(|k| {
+            let a = k as f64 * 0.011;
+            let r = 2.0 + (k % 97) as f64;
+            [r * a.cos(), r * a.sin(), (k % 7) as f64 - 3.0]
+        })
+        .collect();
+    let times: Vec<Timestamp> = (0..n)
+        .map(|k| {
+            Timestamp::from_nanos(start.as_nanos() + (k as i64 * 100_000_000) / (n as i64 - 1))
+        })
+        .collect();
+    let times = PointTimes::Absolute(&times);
+    let segment = TimeDelta::from_nanos(1_000_000);
+    let table = Deskewer::new(
+        motion.clone(),
+        DeskewConfig { sampling: Sampling::Table { segment }, ..Default::default() },
+    );
+    let exact =
+        Deskewer::new(motion, DeskewConfig { sampling: Sampling::PerPoint, ..Default::default() });
+    let (mut a, mut b) = (vec![[0.0; 3]; n], vec![[0.0; 3]; n]);
+    table.par_deskew_into(&points, times, &mut a).expect("deskews");
+    exact.deskew_into(&points, times, &mut b).expect("deskews");
+    let twist = Vector6::new(w.x, w.y, w.z, v.x, v.y, v.z);
+    let bounds =
+        MotionBounds::from_imu_samples(&samples, &ImuBias::zero(), 9.81, v.norm(), segment);
+    let dist = |p: [f64; 3], q: [f64; 3]| {
+        ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+    };
+    for k in 0..n {
+        let tau = times.time(k).unwrap().seconds_since(end);
+        let truth = Se3::exp(&(twist * tau)).transform_point(&points[k].into());
+        // The IMU integration holds each reading over its 5 ms step while the body turns (the
+        // centripetal acceleration rotates by 2.5 mrad per step): 3e-5 m over 100 ms.
+        let gap = dist(b[k], [truth.x, truth.y, truth.z]);
+        assert!(gap < 1e-4, "IMU motion vs the scenario at {k}: {gap:e}, {:?} vs {truth:?}", b[k]);
+        let r = dist(points[k], [0.0; 3]);
+        assert!(
+            dist(a[k], b[k]) <= table_error_bound(&bounds, 1e-3, r) + 1e-9,
+            "table vs exact at {k}"
+        );
+    }
+}
