@@ -2,6 +2,7 @@
 #![warn(missing_docs)]
 
 mod cli;
+mod deskew;
 mod eval;
 mod optimize;
 mod preint;
@@ -75,6 +76,7 @@ fn main() -> ExitCode {
         Command::Preint(args) => preint::run(args),
         Command::Sim(args) => sim::run(args),
         Command::Eval { command } => eval::run(command),
+        Command::Deskew(args) => deskew::run(args),
         other => return not_available(other),
     };
     match result {
