@@ -292,13 +292,6 @@ pub(crate) fn hat_mul(a: &Vector3<f64>, m: &Matrix3<f64>) -> Matrix3<f64> {
     ])
 }
 
-/// `M a^`.
-#[inline(always)]
-pub(crate) fn mul_hat(m: &Matrix3<f64>, a: &Vector3<f64>) -> Matrix3<f64> {
-    // (M a^)ᵀ = −a^ Mᵀ
-    -hat_mul(a, &m.transpose()).transpose()
-}
-
 /// `(M + Mᵀ)/2`.
 #[inline(always)]
 pub(crate) fn symmetrized(m: &Matrix3<f64>) -> Matrix3<f64> {
@@ -390,6 +383,5 @@ mod tests {
         let a = Vector3::new(0.3, -1.0, 2.0);
         let m = Matrix3::new(1.0, 2.0, 3.0, -4.0, 5.0, 6.0, 7.0, -8.0, 9.0);
         assert!((hat_mul(&a, &m) - hat(&a) * m).amax() < 1e-14);
-        assert!((mul_hat(&m, &a) - m * hat(&a)).amax() < 1e-14);
     }
 }

@@ -301,16 +301,20 @@ impl Core {
     }
 
     /// The map from the scheme's covariance to GTSAM's `preintMeasCov` chart (block
-    /// diagonal, θ, p, v): identity for the tangent scheme; `(I, ΔRᵀ, ΔRᵀ)` for the manifold
-    /// scheme (position and velocity from the first sample's frame to the latest's).
+    /// diagonal, θ, p, v): identity for the tangent scheme; `(ΔRᵀ, ΔRᵀ, ΔRᵀ)` for the manifold
+    /// scheme, whose errors are all kept in the first sample's frame (the rotation error as a
+    /// left perturbation, `step.rs`) and GTSAM's in the latest sample's.
     pub(crate) fn to_gtsam_chart(&self) -> [Matrix3<f64>; 3] {
         match self.mean.scheme {
             Scheme::Tangent => [Matrix3::identity(); 3],
-            Scheme::Manifold => {
-                let rt = self.delta_rotation_matrix().transpose();
-                [Matrix3::identity(), rt, rt]
-            }
+            Scheme::Manifold => [self.delta_rotation_matrix().transpose(); 3],
         }
+    }
+
+    /// The map from the manifold scheme's covariance to Forster et al.'s chart: `(ΔRᵀ, I, I)`
+    /// (the rotation error from a left to a right perturbation).
+    pub(crate) fn to_first_frame_chart(&self) -> [Matrix3<f64>; 3] {
+        [self.delta_rotation_matrix().transpose(), Matrix3::identity(), Matrix3::identity()]
     }
 
     /// The map from the scheme's covariance to the IMU factor's residual chart
@@ -326,10 +330,16 @@ impl Core {
         }
     }
 
-    /// The bias Jacobians in `(θ, p, v)` rows (they are propagated in shifted coordinates).
+    /// The bias Jacobians in `(θ, p, v)` rows and the scheme's chart (they are propagated in
+    /// shifted coordinates, the manifold scheme's rotation rows as a left perturbation).
     pub(crate) fn position_bias_jacobians(&self) -> (Blocks3, Blocks3) {
         let t = self.mean.delta_t_s;
-        (self.h_acc.unshifted(t), self.h_gyro.unshifted(t))
+        let (a, mut g) = (self.h_acc.unshifted(t), self.h_gyro.unshifted(t));
+        if let Mean::Manifold { r, .. } = &self.mean.mean {
+            // ∂b_a has no rotation rows.
+            g.t = r.transpose() * g.t;
+        }
+        (a, g)
     }
 
     pub(crate) fn bias_jacobians(&self) -> BiasJacobians {
@@ -422,8 +432,9 @@ pub(crate) fn conjugate_block_diagonal(
 #[derive(Clone, Debug, PartialEq)]
 pub struct PreintegratedImu {
     pub(crate) core: Core,
-    /// In the scheme's chart (tangent: GTSAM's; manifold: position and velocity in the first
-    /// sample's frame), in shifted coordinates `y = p − Δt v` (`step.rs`).
+    /// In the scheme's chart (tangent: GTSAM's; manifold: every error in the first sample's
+    /// frame, the rotation's as a left perturbation), in shifted coordinates `y = p − Δt v`
+    /// (`step.rs`).
     cov: SymBlocks9,
 }
 
@@ -518,7 +529,9 @@ impl PreintegratedImu {
     /// The covariance in Forster et al.'s chart (θ, p, v with additive position and velocity
     /// errors in the frame of the first sample), the manifold scheme's own.
     pub fn covariance_first_frame(&self) -> Option<SMatrix<f64, 9, 9>> {
-        (self.core.mean.scheme == Scheme::Manifold).then(|| self.position_covariance())
+        (self.core.mean.scheme == Scheme::Manifold).then(|| {
+            conjugate_block_diagonal(&self.core.to_first_frame_chart(), &self.position_covariance())
+        })
     }
     /// The covariance of the IMU factor's residual, GTSAM 4.3's `residualCovariance()`:
     /// tangent `D Σ Dᵀ` with `D = (J_r(θ), Rᵀ, Rᵀ)`; manifold `preintMeasCov`.

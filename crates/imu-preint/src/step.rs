@@ -14,10 +14,15 @@
 //! * tangent (GTSAM's `TangentPreintegration::UpdatePreintegrated`, state `ζ = [θ; p; v]`):
 //!   `Aθθ = I + ∂(J_r⁻¹(θ) ω)/∂θ · dt`, `V = R (−a)^ J_r(θ) dt`, `U = R bRs`,
 //!   `Cθ = J_r⁻¹(θ) bRs dt`;
-//! * manifold (Forster et al. 2017, position and velocity errors in the frame of the first
-//!   sample): `Aθθ = ΔR_k,k+1ᵀ`, `V = −ΔR_ik a^ dt`, `U = ΔR_ik bRs`, `Cθ = J_r(ω dt) bRs dt`.
-//!   GTSAM's `ManifoldPreintegration` keeps the same covariance with position and velocity in
-//!   the frame of the latest sample; `preintegrated.rs` converts on read.
+//! * manifold (Forster et al. 2017), every error in the frame of the first sample, the rotation's
+//!   as a left perturbation `ΔR ← Exp(φ) ΔR`: `Aθθ = I`, `V = −(ΔR_ik a dt)^`, `U = ΔR_ik bRs`,
+//!   `Cθ = ΔR_ik+1 J_r(ω dt) bRs dt`. Forster's own chart (right perturbation,
+//!   `Aθθ = ΔR_k,k+1ᵀ`, `V = −ΔR_ik a^ dt`, `Cθ = J_r(ω dt) bRs dt`) is the same covariance with
+//!   the rotation rows multiplied by `ΔR_ikᵀ`, and GTSAM's `ManifoldPreintegration` keeps it
+//!   with every error in the frame of the latest sample (all rows by `ΔR_ikᵀ`);
+//!   `preintegrated.rs` converts on read. In the first frame the rotation rows need no product
+//!   (`Transition::att` is `None`): of the covariance step's eight 3×3 products (two of them
+//!   half) four remain, and the bias Jacobians lose one of their two.
 //!
 //! `L = R · ∂a/∂ω̃` is the lever-arm coupling (zero without a lever arm), `bRs` the sensor's
 //! rotation in the body frame (identity without a sensor pose).
@@ -33,8 +38,8 @@ use slam_core::ImuBias;
 
 use crate::maths::{
     Coefficients, d_right_jacobian_inverse_times, exp_jacobian_coefficients, exp_with, hat_mul,
-    identity_plus_outer, mean_coefficients, mul_hat, right_jacobian_inverse_with,
-    right_jacobian_with, rodrigues_like, symmetrized,
+    identity_plus_outer, mean_coefficients, right_jacobian_inverse_with, right_jacobian_with,
+    rodrigues_like, symmetrized,
 };
 use crate::params::PreintegrationParams;
 
@@ -138,10 +143,11 @@ impl SymBlocks9 {
     }
 }
 
-/// `A` of the module doc in shifted-position coordinates: `Aθθ`, `V` and `c`.
+/// `A` of the module doc in shifted-position coordinates: `Aθθ` (`None` for the identity of
+/// the manifold scheme), `V` and `c`.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Transition {
-    pub(crate) att: Matrix3<f64>,
+    pub(crate) att: Option<Matrix3<f64>>,
     pub(crate) v: Matrix3<f64>,
     /// `−(Δt + dt/2)`, `Δt` the time integrated before this sample.
     pub(crate) c: f64,
@@ -152,7 +158,11 @@ impl Transition {
     #[inline(always)]
     pub(crate) fn apply(&self, x: &Blocks3) -> Blocks3 {
         let w = self.v * x.t;
-        Blocks3 { t: self.att * x.t, p: w * self.c + x.p, v: w + x.v }
+        let t = match &self.att {
+            Some(att) => att * x.t,
+            None => x.t,
+        };
+        Blocks3 { t, p: w * self.c + x.p, v: w + x.v }
     }
 
     /// `Σ ← A Σ Aᵀ + blkdiag(Qθθ, 0, 0)` for a symmetric `Σ` (shifted coordinates), in
@@ -164,7 +174,7 @@ impl Transition {
     #[inline(always)]
     pub(crate) fn conjugate_in_place(&self, s: &mut SymBlocks9, q_tt: &Matrix3<f64>) {
         let c = self.c;
-        let (att, v) = (&self.att, &self.v);
+        let v = &self.v;
         // W_θ = V Σ_θθ, G = W_θ Vᵀ (symmetric).
         let w_t = v * s.tt;
         let g = upper_mul_transpose_plus(&w_t, v, &Matrix3::zeros());
@@ -178,9 +188,19 @@ impl Transition {
         s.pv += w_v * c + w_yt + g * c;
         s.vv = symmetric_upper_sum(&(w_v + w_v.transpose()), 1.0, &(g + s.vv));
         // θ rows: P (L Σ Lᵀ) Pᵀ.
-        s.tp = att * (x_t * c + s.tp);
-        s.tv = att * (x_t + s.tv);
-        s.tt = upper_mul_transpose_plus(&(att * s.tt), att, q_tt);
+        let (tp, tv) = (x_t * c + s.tp, x_t + s.tv);
+        match &self.att {
+            Some(att) => {
+                s.tp = att * tp;
+                s.tv = att * tv;
+                s.tt = upper_mul_transpose_plus(&(att * s.tt), att, q_tt);
+            }
+            None => {
+                s.tp = tp;
+                s.tv = tv;
+                s.tt += q_tt;
+            }
+        }
     }
 
     /// `A Σ Aᵀ + blkdiag(Qθθ, 0, 0)`.
@@ -258,7 +278,10 @@ impl InputJacobians {
         let w = a.v * h_gyro.t;
         h_gyro.p += w * a.c;
         h_gyro.v += w;
-        h_gyro.t = a.att * h_gyro.t - self.c_theta;
+        h_gyro.t = match &a.att {
+            Some(att) => att * h_gyro.t - self.c_theta,
+            None => h_gyro.t - self.c_theta,
+        };
         if let Some(l) = &self.lever {
             h_gyro.p -= l * cdt;
             h_gyro.v -= l * dt;
@@ -467,7 +490,7 @@ pub(crate) fn step_full(
             *v += a_nav * dt;
             *theta += w_tangent * dt;
             Linearization {
-                a: Transition { att, v: v_block, c },
+                a: Transition { att: Some(att), v: v_block, c },
                 inputs: InputJacobians {
                     u: times_sensor_rotation(params, &r),
                     c_theta,
@@ -484,22 +507,25 @@ pub(crate) fn step_full(
             let t2 = phi.norm_squared();
             let (a, b, cc) = exp_jacobian_coefficients(t2);
             let d_r = exp_with(&phi, t2, a, b);
-            let jr = right_jacobian_with(&phi, t2, b, cc);
-            let c_theta = times_sensor_rotation(params, &jr) * dt;
-            let q_tt = match params.gyro_isotropic {
-                // J_r J_rᵀ = I + (2C − B² − C²θ²)(φ^)².
-                Some(s2) => {
-                    let g = 2.0 * cc - b * b - cc * cc * t2;
-                    let s = s2 * dt;
-                    identity_plus_outer(&phi, (1.0 - g * t2) * s, g * s)
-                }
-                None => gyro_noise(params, &c_theta, dt),
-            };
             let r_old = *r;
             let a_nav = r_old * body.acc;
             *p += *v * dt + a_nav * dt22;
             *v += a_nav * dt;
             *r = r_old * d_r;
+            // Rotation errors in the first sample's frame (left perturbation): Aθθ = I and
+            // Cθ = ΔR_ik+1 J_r(ω dt) bRs dt.
+            let jr = right_jacobian_with(&phi, t2, b, cc);
+            let c_theta = times_sensor_rotation(params, &(*r * jr)) * dt;
+            let q_tt = match params.gyro_isotropic {
+                // J_r J_rᵀ = I + (2C − B² − C²θ²)(φ^)², rotated by ΔR_ik+1 (which maps φ as
+                // ΔR_ik does, Exp(φ) φ = φ).
+                Some(s2) => {
+                    let g = 2.0 * cc - b * b - cc * cc * t2;
+                    let s = s2 * dt;
+                    identity_plus_outer(&(r_old * phi), (1.0 - g * t2) * s, g * s)
+                }
+                None => gyro_noise(params, &c_theta, dt),
+            };
             // GTSAM adds Σ_int dt to the position block in the frame of the latest sample; in
             // the first sample's frame that is R Σ_int Rᵀ dt (σ² I dt when isotropic).
             let integration = match params.integration_isotropic {
@@ -509,7 +535,8 @@ pub(crate) fn step_full(
                 }
             };
             Linearization {
-                a: Transition { att: d_r.transpose(), v: mul_hat(&r_old, &body.acc) * -dt, c },
+                // ∂(ΔR a)/∂φ dt = −(ΔR a dt)^ for ΔR ← Exp(φ) ΔR.
+                a: Transition { att: None, v: skew(&(a_nav * -dt)), c },
                 inputs: InputJacobians {
                     u: times_sensor_rotation(params, &r_old),
                     c_theta,
@@ -524,6 +551,12 @@ pub(crate) fn step_full(
     }
 }
 
+/// `x^`, the cross-product matrix.
+#[inline(always)]
+fn skew(x: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -x.z, x.y, x.z, 0.0, -x.x, -x.y, x.x, 0.0)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -536,7 +569,7 @@ mod tests {
     /// `A` in (θ, p, v) as GTSAM writes it.
     fn dense_a_position(a: &Transition) -> M9 {
         let mut m = M9::identity();
-        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&a.att);
+        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&a.att.unwrap_or_else(Matrix3::identity));
         m.fixed_view_mut::<3, 3>(3, 0).copy_from(&(a.v * (0.5 * DT)));
         m.fixed_view_mut::<3, 3>(3, 6).copy_from(&(Matrix3::identity() * DT));
         m.fixed_view_mut::<3, 3>(6, 0).copy_from(&a.v);
@@ -546,7 +579,7 @@ mod tests {
     /// `A` in shifted coordinates (θ, y, v).
     fn dense_a_shifted(a: &Transition) -> M9 {
         let mut m = M9::identity();
-        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&a.att);
+        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&a.att.unwrap_or_else(Matrix3::identity));
         m.fixed_view_mut::<3, 3>(3, 0).copy_from(&(a.v * a.c));
         m.fixed_view_mut::<3, 3>(6, 0).copy_from(&a.v);
         m
@@ -564,7 +597,7 @@ mod tests {
     }
 
     fn transition(before: f64) -> Transition {
-        Transition { att: some_matrix(0.1), v: some_matrix(0.7), c: -(before + 0.5 * DT) }
+        Transition { att: Some(some_matrix(0.1)), v: some_matrix(0.7), c: -(before + 0.5 * DT) }
     }
 
     #[test]
