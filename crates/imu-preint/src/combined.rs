@@ -78,23 +78,22 @@ impl PreintegratedCombinedImu {
         dt_s: f64,
         t: Option<Timestamp>,
     ) -> Result<(), PreintError> {
-        let lin = self.core.step(acc, gyro, dt_s, t)?;
-        let g = join96(&lin.inputs.b(), &lin.inputs.c());
-        // Z = A X, X' = Z + G Sb, TL = A S Aᵀ + X' Gᵀ + G Zᵀ.
-        let z = join96(&lin.a.apply(&rows(&self.cross, 0)), &lin.a.apply(&rows(&self.cross, 3)));
+        self.core.check(acc, gyro, dt_s, t)?;
+        // Z = A X, X' = Z + G Sb, TL = A S Aᵀ + noise + X' Gᵀ + G Zᵀ.
+        let mut z = [rows(&self.cross, 0), rows(&self.cross, 3)];
+        let inputs = self.core.step(acc, gyro, dt_s, &mut self.cov, &mut z);
+        let g = join96(&inputs.b(), &inputs.c());
+        let z = join96(&z[0], &z[1]);
         let cross = z + g * self.bias_cov;
         let coupling = cross * g.transpose() + g * z.transpose();
-        let params = self.core.mean.params();
-        let mut s = lin.a.conjugate(&self.cov, &lin.inputs.q_tt);
         let coupling = SymBlocks9::from_matrix(&((coupling + coupling.transpose()) * 0.5));
+        let s = &mut self.cov;
         s.tt += coupling.tt;
         s.tp += coupling.tp;
         s.tv += coupling.tv;
         s.pp += coupling.pp;
         s.pv += coupling.pv;
         s.vv += coupling.vv;
-        lin.inputs.add_noise(params, &mut s);
-        self.cov = s;
         self.cross = cross;
         let mut bias_cov = self.bias_cov;
         let ba = bias_cov.fixed_view::<3, 3>(0, 0) + self.bias_acc_covariance * dt_s;

@@ -10,7 +10,8 @@ use crate::interval::{check_finite_reading, for_each_piece, for_each_row};
 use crate::maths::{exp_jacobian_coefficients, exp_with, right_jacobian_with};
 use crate::params::PreintegrationParams;
 use crate::step::{
-    Blocks3, Linearization, Mean, Scheme, SymBlocks9, body_readings, step_full, step_mean,
+    Blocks3, InputJacobians, Mean, Propagated, Scheme, SymBlocks9, body_readings, step_full,
+    step_mean,
 };
 
 /// Pre-integrated rotation, position and velocity over `delta_t_s`, in the frame of the first
@@ -273,23 +274,36 @@ impl Core {
         self.h_gyro = Blocks3::zeros();
     }
 
-    /// One reading: mean and bias Jacobians updated, the Jacobians returned for the covariance.
+    /// One reading, checked by [`Core::check`]: the mean and the bias Jacobians updated, `cov`
+    /// and `cross` propagated (see [`step_full`]); returns `B` and `C`.
     #[inline(always)]
     pub(crate) fn step(
         &mut self,
         acc: &Vector3<f64>,
         gyro: &Vector3<f64>,
         dt_s: f64,
-        t: Option<Timestamp>,
-    ) -> Result<Linearization, PreintError> {
-        self.mean.check(acc, gyro, dt_s, t)?;
+        cov: &mut SymBlocks9,
+        cross: &mut [Blocks3],
+    ) -> InputJacobians {
         let m = &mut self.mean;
         let body = body_readings(&m.params, &m.bias_hat, acc, gyro);
-        let lin = step_full(&m.params, &mut m.mean, &body, dt_s, m.delta_t_s);
-        lin.inputs.update_bias_jacobians(&lin.a, &mut self.h_acc, &mut self.h_gyro);
+        let mut out = Propagated { cov, h_acc: &mut self.h_acc, h_gyro: &mut self.h_gyro, cross };
+        let inputs = step_full(&m.params, &mut m.mean, &body, dt_s, m.delta_t_s, &mut out);
         m.delta_t_s += dt_s;
         m.n_integrations += 1;
-        Ok(lin)
+        inputs
+    }
+
+    /// Checks one reading and its time step (see [`MeanPreintegration`]).
+    #[inline(always)]
+    pub(crate) fn check(
+        &self,
+        acc: &Vector3<f64>,
+        gyro: &Vector3<f64>,
+        dt_s: f64,
+        t: Option<Timestamp>,
+    ) -> Result<(), PreintError> {
+        self.mean.check(acc, gyro, dt_s, t)
     }
 
     /// `ΔR` as a matrix (the frame conversions need it).
@@ -462,9 +476,8 @@ impl PreintegratedImu {
         dt_s: f64,
         t: Option<Timestamp>,
     ) -> Result<(), PreintError> {
-        let lin = self.core.step(acc, gyro, dt_s, t)?;
-        lin.a.conjugate_in_place(&mut self.cov, &lin.inputs.q_tt);
-        lin.inputs.add_noise(&self.core.mean.params, &mut self.cov);
+        self.core.check(acc, gyro, dt_s, t)?;
+        self.core.step(acc, gyro, dt_s, &mut self.cov, &mut []);
         Ok(())
     }
 

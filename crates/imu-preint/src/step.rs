@@ -21,7 +21,7 @@
 //!   the rotation rows multiplied by `ΔR_ikᵀ`, and GTSAM's `ManifoldPreintegration` keeps it
 //!   with every error in the frame of the latest sample (all rows by `ΔR_ikᵀ`);
 //!   `preintegrated.rs` converts on read. In the first frame the rotation rows need no product
-//!   (`Transition::att` is `None`): of the covariance step's eight 3×3 products (two of them
+//!   (`Propagated::rotate` without `Aθθ`): of the covariance step's eight 3×3 products (two of them
 //!   half) four remain, and the bias Jacobians lose one of their two.
 //!
 //! `L = R · ∂a/∂ω̃` is the lever-arm coupling (zero without a lever arm), `bRs` the sensor's
@@ -143,38 +143,30 @@ impl SymBlocks9 {
     }
 }
 
-/// `A` of the module doc in shifted-position coordinates: `Aθθ` (`None` for the identity of
-/// the manifold scheme), `V` and `c`.
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct Transition {
-    pub(crate) att: Option<Matrix3<f64>>,
-    pub(crate) v: Matrix3<f64>,
-    /// `−(Δt + dt/2)`, `Δt` the time integrated before this sample.
-    pub(crate) c: f64,
+/// What one sample's linear propagation updates besides the mean, in shifted coordinates: the
+/// covariance, the bias Jacobians and any further 9×3 blocks that `A` carries (the combined
+/// form's cross-covariance with the biases).
+///
+/// `A = P L` with `P = blkdiag(Aθθ, I, I)` and `L = I + N`, `N = [[0, 0, 0], [cV, 0, 0],
+/// [V, 0, 0]]`, so `A Σ Aᵀ = P (L Σ Lᵀ) Pᵀ`: [`Propagated::shear`] applies `L`,
+/// [`Propagated::rotate`] `P`.
+pub(crate) struct Propagated<'a> {
+    pub(crate) cov: &'a mut SymBlocks9,
+    /// `∂ state/∂ b_a`: its θ rows stay zero (`B` has none), so `A` leaves it as it is.
+    pub(crate) h_acc: &'a mut Blocks3,
+    /// `∂ state/∂ b_g`.
+    pub(crate) h_gyro: &'a mut Blocks3,
+    pub(crate) cross: &'a mut [Blocks3],
 }
 
-impl Transition {
-    /// `A · X` for a 9×3 `X` (rows θ, y, v).
+impl Propagated<'_> {
+    /// `Σ ← L Σ Lᵀ` and `X ← L X`: the y and v rows take `cV` and `V` times the θ rows.
+    /// `L Σ Lᵀ = Σ + NΣ + (NΣ)ᵀ + NΣNᵀ` needs only `W = V Σ_θ•` and `G = V Σ_θθ Vᵀ`: four 3×3
+    /// products, one of them filling only the upper triangle; each block is written as soon as
+    /// it is known.
     #[inline(always)]
-    pub(crate) fn apply(&self, x: &Blocks3) -> Blocks3 {
-        let w = self.v * x.t;
-        let t = match &self.att {
-            Some(att) => att * x.t,
-            None => x.t,
-        };
-        Blocks3 { t, p: w * self.c + x.p, v: w + x.v }
-    }
-
-    /// `Σ ← A Σ Aᵀ + blkdiag(Qθθ, 0, 0)` for a symmetric `Σ` (shifted coordinates), in
-    /// place, as `P (L Σ Lᵀ) Pᵀ` with `P = blkdiag(Aθθ, I, I)` and `L = I + N`,
-    /// `N = [[0, 0, 0], [cV, 0, 0], [V, 0, 0]]`: `L Σ Lᵀ = Σ + NΣ + (NΣ)ᵀ + NΣNᵀ` needs only
-    /// `W = V Σ_θ•` and `G = V Σ_θθ Vᵀ`. Eight 3×3 products in all, two of them filling only
-    /// the upper triangle of a symmetric block; each block is written as soon as it is known.
-    /// `q_tt` (the gyroscope noise of the θ block) is folded into the last product.
-    #[inline(always)]
-    pub(crate) fn conjugate_in_place(&self, s: &mut SymBlocks9, q_tt: &Matrix3<f64>) {
-        let c = self.c;
-        let v = &self.v;
+    fn shear(&mut self, v: &Matrix3<f64>, c: f64) {
+        let s = &mut *self.cov;
         // W_θ = V Σ_θθ, G = W_θ Vᵀ (symmetric).
         let w_t = v * s.tt;
         let g = upper_mul_transpose_plus(&w_t, v, &Matrix3::zeros());
@@ -187,28 +179,105 @@ impl Transition {
         let w_v = v * s.tv;
         s.pv += w_v * c + w_yt + g * c;
         s.vv = symmetric_upper_sum(&(w_v + w_v.transpose()), 1.0, &(g + s.vv));
-        // θ rows: P (L Σ Lᵀ) Pᵀ.
-        let (tp, tv) = (x_t * c + s.tp, x_t + s.tv);
-        match &self.att {
-            Some(att) => {
-                s.tp = att * tp;
-                s.tv = att * tv;
-                s.tt = upper_mul_transpose_plus(&(att * s.tt), att, q_tt);
-            }
-            None => {
-                s.tp = tp;
-                s.tv = tv;
-                s.tt += q_tt;
-            }
+        // θ rows (P is applied by `rotate`).
+        s.tp += x_t * c;
+        s.tv += x_t;
+        let shear_rows = |x: &mut Blocks3| {
+            let w = v * x.t;
+            x.p += w * c;
+            x.v += w;
+        };
+        shear_rows(self.h_gyro);
+        self.cross.iter_mut().for_each(shear_rows);
+    }
+
+    /// `Σ ← P Σ Pᵀ + blkdiag(Qθθ, 0, 0)` and `X ← P X` (`att`: `Aθθ`, `None` for the identity
+    /// of the manifold scheme): three 3×3 products, one of them half. `q_tt` (the gyroscope
+    /// noise of the θ block) is folded into the last.
+    #[inline(always)]
+    fn rotate(&mut self, att: Option<&Matrix3<f64>>, q_tt: &Matrix3<f64>) {
+        let s = &mut *self.cov;
+        let Some(att) = att else {
+            s.tt += q_tt;
+            return;
+        };
+        s.tp = att * s.tp;
+        s.tv = att * s.tv;
+        s.tt = upper_mul_transpose_plus(&(att * s.tt), att, q_tt);
+        self.h_gyro.t = att * self.h_gyro.t;
+        for x in self.cross.iter_mut() {
+            x.t = att * x.t;
         }
     }
 
-    /// `A Σ Aᵀ + blkdiag(Qθθ, 0, 0)`.
+    /// `X ← X − B` and `Y ← Y − C` for the bias Jacobians (readings are `ã − b_a`,
+    /// `ω̃ − b_g`).
     #[inline(always)]
-    pub(crate) fn conjugate(&self, s: &SymBlocks9, q_tt: &Matrix3<f64>) -> SymBlocks9 {
-        let mut out = *s;
-        self.conjugate_in_place(&mut out, q_tt);
-        out
+    fn subtract_inputs(&mut self, inputs: &InputJacobians) {
+        let dt = inputs.dt;
+        let cdt = inputs.c * dt;
+        let (h_acc, h_gyro) = (&mut *self.h_acc, &mut *self.h_gyro);
+        h_gyro.t -= inputs.c_theta;
+        if let Some(l) = &inputs.lever {
+            h_gyro.p -= l * cdt;
+            h_gyro.v -= l * dt;
+        }
+        h_acc.p -= inputs.u * cdt;
+        h_acc.v -= inputs.u * dt;
+    }
+
+    /// `Σ += B (Σ_a/dt) Bᵀ + C (Σ_g/dt) Cᵀ + Σ_int dt` (position block), except the θ block of
+    /// the gyroscope term (which `rotate` adds). `integration` is the integration noise of the
+    /// position block when it is not isotropic and not simply `Σ_int dt` (manifold:
+    /// `R Σ_int Rᵀ dt` in the first sample's frame).
+    #[inline(always)]
+    fn add_noise(
+        &mut self,
+        params: &PreintegrationParams,
+        inputs: &InputJacobians,
+        integration: Option<Matrix3<f64>>,
+    ) {
+        let s = &mut *self.cov;
+        let (dt, c) = (inputs.dt, inputs.c);
+        // B Σa Bᵀ / dt with Q = U Σa Uᵀ: yy += c² dt Q, yv += c dt Q, vv += dt Q.
+        match params.accel_isotropic {
+            // U is a rotation, so U (σ² I) Uᵀ = σ² I.
+            Some(s2) => {
+                let (a, b, d) = (s2 * c * c * dt, s2 * c * dt, s2 * dt);
+                for k in 0..3 {
+                    s.pp[(k, k)] += a;
+                    s.pv[(k, k)] += b;
+                    s.vv[(k, k)] += d;
+                }
+            }
+            None => {
+                let u = &inputs.u;
+                let qa = symmetrized(&(u * params.accel_covariance() * u.transpose()));
+                s.pp += qa * (c * c * dt);
+                s.pv += qa * (c * dt);
+                s.vv += qa * dt;
+            }
+        }
+        match (params.integration_isotropic, integration) {
+            (Some(s2), _) => {
+                let q = s2 * dt;
+                for k in 0..3 {
+                    s.pp[(k, k)] += q;
+                }
+            }
+            (None, Some(m)) => s.pp += m,
+            (None, None) => s.pp += params.integration_covariance() * dt,
+        }
+        if let Some(l) = &inputs.lever {
+            let lt = l.transpose();
+            let qkl = inputs.c_theta * params.gyro_covariance() * lt;
+            let ql = symmetrized(&(l * params.gyro_covariance() * lt));
+            s.tp += qkl * c;
+            s.tv += qkl;
+            s.pp += ql * (c * c * dt);
+            s.pv += ql * (c * dt);
+            s.vv += ql * dt;
+        }
     }
 }
 
@@ -230,21 +299,16 @@ fn upper_mul_transpose_plus(a: &Matrix3<f64>, b: &Matrix3<f64>, c: &Matrix3<f64>
     Matrix3::new(m00, m01, m02, m01, m11, m12, m02, m12, m22)
 }
 
-/// `B` and `C` of the module doc in shifted coordinates: `U`, `Cθ`, `L` (the lever-arm block,
-/// if any), and the gyroscope noise of the θ block `Cθ (Σ_g/dt) Cθᵀ` (for isotropic `Σ_g`
-/// from `Cθ Cθᵀ = dt² J Jᵀ` in closed form, `J` the Jacobian in `Cθ`; `bRs` cancels).
+/// `B` and `C` of the module doc in shifted coordinates: `U`, `Cθ` and `L` (the lever-arm
+/// block, if any).
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct InputJacobians {
     pub(crate) u: Matrix3<f64>,
     pub(crate) c_theta: Matrix3<f64>,
-    pub(crate) q_tt: Matrix3<f64>,
     pub(crate) lever: Option<Matrix3<f64>>,
     pub(crate) dt: f64,
-    /// `c` of the transition.
+    /// `−(Δt + dt/2)`, `Δt` the time integrated before this sample.
     pub(crate) c: f64,
-    /// The integration noise of the position block when it is not isotropic and not simply
-    /// `Σ_int dt` (manifold: `R Σ_int Rᵀ dt` in the first sample's frame).
-    pub(crate) integration: Option<Matrix3<f64>>,
 }
 
 impl InputJacobians {
@@ -259,77 +323,6 @@ impl InputJacobians {
         match &self.lever {
             None => Blocks3 { t: self.c_theta, p: Matrix3::zeros(), v: Matrix3::zeros() },
             Some(l) => Blocks3 { t: self.c_theta, p: l * (self.c * dt), v: l * dt },
-        }
-    }
-    /// `X ← A X − B` and `Y ← A Y − C`: the bias-Jacobian recursion (readings are
-    /// `ã − b_a`, `ω̃ − b_g`). `B` has no θ rows, so the θ rows of `X` stay zero and `A X` needs
-    /// no product.
-    #[inline(always)]
-    pub(crate) fn update_bias_jacobians(
-        &self,
-        a: &Transition,
-        h_acc: &mut Blocks3,
-        h_gyro: &mut Blocks3,
-    ) {
-        let dt = self.dt;
-        let cdt = self.c * dt;
-        h_acc.p -= self.u * cdt;
-        h_acc.v -= self.u * dt;
-        let w = a.v * h_gyro.t;
-        h_gyro.p += w * a.c;
-        h_gyro.v += w;
-        h_gyro.t = match &a.att {
-            Some(att) => att * h_gyro.t - self.c_theta,
-            None => h_gyro.t - self.c_theta,
-        };
-        if let Some(l) = &self.lever {
-            h_gyro.p -= l * cdt;
-            h_gyro.v -= l * dt;
-        }
-    }
-
-    /// `Σ += B (Σ_a/dt) Bᵀ + C (Σ_g/dt) Cᵀ + Σ_int dt` (position block), except the θ block of
-    /// the gyroscope term (`q_tt`, which `Transition::conjugate` adds).
-    #[inline(always)]
-    pub(crate) fn add_noise(&self, params: &PreintegrationParams, s: &mut SymBlocks9) {
-        let (dt, c) = (self.dt, self.c);
-        // B Σa Bᵀ / dt with Q = U Σa Uᵀ: yy += c² dt Q, yv += c dt Q, vv += dt Q.
-        match params.accel_isotropic {
-            // U is a rotation, so U (σ² I) Uᵀ = σ² I.
-            Some(s2) => {
-                let (a, b, d) = (s2 * c * c * dt, s2 * c * dt, s2 * dt);
-                for k in 0..3 {
-                    s.pp[(k, k)] += a;
-                    s.pv[(k, k)] += b;
-                    s.vv[(k, k)] += d;
-                }
-            }
-            None => {
-                let qa = symmetrized(&(self.u * params.accel_covariance() * self.u.transpose()));
-                s.pp += qa * (c * c * dt);
-                s.pv += qa * (c * dt);
-                s.vv += qa * dt;
-            }
-        }
-        match (params.integration_isotropic, &self.integration) {
-            (Some(s2), _) => {
-                let q = s2 * dt;
-                for k in 0..3 {
-                    s.pp[(k, k)] += q;
-                }
-            }
-            (None, Some(m)) => s.pp += m,
-            (None, None) => s.pp += params.integration_covariance() * dt,
-        }
-        if let Some(l) = &self.lever {
-            let lt = l.transpose();
-            let qkl = self.c_theta * params.gyro_covariance() * lt;
-            let ql = symmetrized(&(l * params.gyro_covariance() * lt));
-            s.tp += qkl * c;
-            s.tv += qkl;
-            s.pp += ql * (c * c * dt);
-            s.pv += ql * (c * dt);
-            s.vv += ql * dt;
         }
     }
 }
@@ -402,13 +395,6 @@ fn times_sensor_rotation(params: &PreintegrationParams, r: &Matrix3<f64>) -> Mat
     }
 }
 
-/// What a full step returns besides the new mean.
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct Linearization {
-    pub(crate) a: Transition,
-    pub(crate) inputs: InputJacobians,
-}
-
 /// The mean update of one sample held over `dt` (no Jacobians).
 #[inline(always)]
 pub(crate) fn step_mean(mean: &mut Mean, body: &BodyReadings, dt: f64) {
@@ -449,8 +435,14 @@ fn rotate(phi: &Vector3<f64>, a: f64, b: f64, x: &Vector3<f64>) -> Vector3<f64> 
     x + px * a + phi.cross(&px) * b
 }
 
-/// The mean update with the Jacobians `A`, `B`, `C` of the module doc; `delta_t_s` is the time
-/// integrated before this sample.
+/// One sample held over `dt` (`delta_t_s` integrated before it): the mean updated, and `A`,
+/// `B`, `C` of the module doc applied to `out` (`Σ ← A Σ Aᵀ + noise`, `H ← A H − [B C]`,
+/// `X ← A X`). Returns `B` and `C` (the combined form's coupling needs them).
+///
+/// Each Jacobian block is computed just before its products and is dead after them, in the
+/// order `V`, `Aθθ`, `B` and `C`: the whole update is one straight-line block, and computing
+/// every block first (36 values live at once, with SSE2's sixteen registers) spilled a tenth
+/// more instructions (measured with callgrind and the imu bench).
 #[inline(always)]
 pub(crate) fn step_full(
     params: &PreintegrationParams,
@@ -458,24 +450,21 @@ pub(crate) fn step_full(
     body: &BodyReadings,
     dt: f64,
     delta_t_s: f64,
-) -> Linearization {
+    out: &mut Propagated<'_>,
+) -> InputJacobians {
     let dt22 = 0.5 * dt * dt;
     let c = -(delta_t_s + 0.5 * dt);
     match mean {
         Mean::Tangent { theta, p, v } => {
             let t2 = theta.norm_squared();
             let k = Coefficients::new(t2);
-            let r = exp_with(theta, t2, k.a, k.b);
-            let jr_inv = right_jacobian_inverse_with(theta, t2, k.d);
-            let w_tangent = jr_inv * body.omega;
-            // ∂(J_r⁻¹(θ) ω)/∂θ is linear in ω: times dt it is the derivative for ω dt.
-            let mut att = d_right_jacobian_inverse_times(theta, &(body.omega * dt), k.d, k.dd);
-            att[(0, 0)] += 1.0;
-            att[(1, 1)] += 1.0;
-            att[(2, 2)] += 1.0;
             let a_nav = rotate(theta, k.a, k.b, &body.acc);
             // ∂(R a)/∂θ dt = R (−a)^ J_r(θ) dt = −(R a dt)^ J_l(θ), as R J_r(θ) = J_l(θ).
-            let v_block = hat_mul(&(a_nav * -dt), &rodrigues_like(theta, 1.0 - k.c * t2, k.b, k.c));
+            out.shear(
+                &hat_mul(&(a_nav * -dt), &rodrigues_like(theta, 1.0 - k.c * t2, k.b, k.c)),
+                c,
+            );
+            let jr_inv = right_jacobian_inverse_with(theta, t2, k.d);
             let c_theta = times_sensor_rotation(params, &jr_inv) * dt;
             let q_tt = match params.gyro_isotropic {
                 // J_r⁻¹ J_r⁻ᵀ = I + (2D − ¼ − D²θ²)(θ^)², (θ^)² = θθᵀ − θ² I.
@@ -486,36 +475,41 @@ pub(crate) fn step_full(
                 }
                 None => gyro_noise(params, &c_theta, dt),
             };
+            // ∂(J_r⁻¹(θ) ω)/∂θ is linear in ω: times dt it is the derivative for ω dt.
+            let mut att = d_right_jacobian_inverse_times(theta, &(body.omega * dt), k.d, k.dd);
+            att[(0, 0)] += 1.0;
+            att[(1, 1)] += 1.0;
+            att[(2, 2)] += 1.0;
+            out.rotate(Some(&att), &q_tt);
+            let r = exp_with(theta, t2, k.a, k.b);
+            let inputs = InputJacobians {
+                u: times_sensor_rotation(params, &r),
+                c_theta,
+                lever: body.d_acc_d_omega.map(|d| r * d),
+                dt,
+                c,
+            };
+            out.subtract_inputs(&inputs);
+            out.add_noise(params, &inputs, None);
+            let w_tangent = jr_inv * body.omega;
             *p += *v * dt + a_nav * dt22;
             *v += a_nav * dt;
             *theta += w_tangent * dt;
-            Linearization {
-                a: Transition { att: Some(att), v: v_block, c },
-                inputs: InputJacobians {
-                    u: times_sensor_rotation(params, &r),
-                    c_theta,
-                    q_tt,
-                    lever: body.d_acc_d_omega.map(|d| r * d),
-                    dt,
-                    c,
-                    integration: None,
-                },
-            }
+            inputs
         }
         Mean::Manifold { r, p, v } => {
             let phi = body.omega * dt;
             let t2 = phi.norm_squared();
             let (a, b, cc) = exp_jacobian_coefficients(t2);
-            let d_r = exp_with(&phi, t2, a, b);
             let r_old = *r;
             let a_nav = r_old * body.acc;
-            *p += *v * dt + a_nav * dt22;
-            *v += a_nav * dt;
-            *r = r_old * d_r;
             // Rotation errors in the first sample's frame (left perturbation): Aθθ = I and
+            // ∂(ΔR a)/∂φ dt = −(ΔR a dt)^.
+            out.shear(&skew(&(a_nav * -dt)), c);
+            let r_new = r_old * exp_with(&phi, t2, a, b);
             // Cθ = ΔR_ik+1 J_r(ω dt) bRs dt.
             let jr = right_jacobian_with(&phi, t2, b, cc);
-            let c_theta = times_sensor_rotation(params, &(*r * jr)) * dt;
+            let c_theta = times_sensor_rotation(params, &(r_new * jr)) * dt;
             let q_tt = match params.gyro_isotropic {
                 // J_r J_rᵀ = I + (2C − B² − C²θ²)(φ^)², rotated by ΔR_ik+1 (which maps φ as
                 // ΔR_ik does, Exp(φ) φ = φ).
@@ -526,27 +520,29 @@ pub(crate) fn step_full(
                 }
                 None => gyro_noise(params, &c_theta, dt),
             };
+            out.rotate(None, &q_tt);
+            let inputs = InputJacobians {
+                u: times_sensor_rotation(params, &r_old),
+                c_theta,
+                lever: body.d_acc_d_omega.map(|d| r_old * d),
+                dt,
+                c,
+            };
+            out.subtract_inputs(&inputs);
             // GTSAM adds Σ_int dt to the position block in the frame of the latest sample; in
             // the first sample's frame that is R Σ_int Rᵀ dt (σ² I dt when isotropic).
             let integration = match params.integration_isotropic {
                 Some(_) => None,
-                None => {
-                    Some(symmetrized(&(*r * params.integration_covariance() * r.transpose())) * dt)
-                }
+                None => Some(
+                    symmetrized(&(r_new * params.integration_covariance() * r_new.transpose()))
+                        * dt,
+                ),
             };
-            Linearization {
-                // ∂(ΔR a)/∂φ dt = −(ΔR a dt)^ for ΔR ← Exp(φ) ΔR.
-                a: Transition { att: None, v: skew(&(a_nav * -dt)), c },
-                inputs: InputJacobians {
-                    u: times_sensor_rotation(params, &r_old),
-                    c_theta,
-                    q_tt,
-                    lever: body.d_acc_d_omega.map(|d| r_old * d),
-                    dt,
-                    c,
-                    integration,
-                },
-            }
+            out.add_noise(params, &inputs, integration);
+            *p += *v * dt + a_nav * dt22;
+            *v += a_nav * dt;
+            *r = r_new;
+            inputs
         }
     }
 }
@@ -565,6 +561,13 @@ mod tests {
     type M9 = SMatrix<f64, 9, 9>;
 
     const DT: f64 = 0.013;
+
+    /// `A` of the module doc: `Aθθ` (`None`: identity), `V`, `c`.
+    struct Transition {
+        att: Option<Matrix3<f64>>,
+        v: Matrix3<f64>,
+        c: f64,
+    }
 
     /// `A` in (θ, p, v) as GTSAM writes it.
     fn dense_a_position(a: &Transition) -> M9 {
@@ -596,14 +599,18 @@ mod tests {
         Matrix3::from_fn(|r, c| ((r * 3 + c) as f64 * 0.37 + seed).sin())
     }
 
-    fn transition(before: f64) -> Transition {
-        Transition { att: Some(some_matrix(0.1)), v: some_matrix(0.7), c: -(before + 0.5 * DT) }
+    fn some_blocks(seed: f64) -> Blocks3 {
+        Blocks3 { t: some_matrix(seed), p: some_matrix(seed + 1.0), v: some_matrix(seed + 2.0) }
+    }
+
+    fn transition(before: f64, att: Option<Matrix3<f64>>) -> Transition {
+        Transition { att, v: some_matrix(0.7), c: -(before + 0.5 * DT) }
     }
 
     #[test]
     fn shifted_coordinates_are_a_change_of_variables() {
         let before = 0.37;
-        let a = transition(before);
+        let a = transition(before, Some(some_matrix(0.1)));
         let expected = shift(before + DT) * dense_a_position(&a) * shift(-before);
         assert!((dense_a_shifted(&a) - expected).amax() < 1e-15);
         let s = SymBlocks9::from_matrix(&{
@@ -613,29 +620,47 @@ mod tests {
         let k = shift(-before);
         let unshifted = k * s.to_matrix() * k.transpose();
         assert!((s.unshifted(before).to_matrix() - unshifted).amax() < 1e-14);
-        let x = Blocks3 { t: some_matrix(1.0), p: some_matrix(2.0), v: some_matrix(3.0) };
+        let x = some_blocks(1.0);
         assert!((x.unshifted(before).to_matrix() - (k * x.to_matrix())).amax() < 1e-15);
     }
 
     #[test]
     fn structured_products_equal_dense_ones() {
-        let a = transition(0.37);
-        let g = M9::from_fn(|r, c| ((r * 9 + c) as f64 * 0.11).cos());
-        let sigma = g * g.transpose();
-        let q = some_matrix(9.0) * some_matrix(9.0).transpose();
-        let mut dense = dense_a_shifted(&a) * sigma * dense_a_shifted(&a).transpose();
-        let block = dense.fixed_view::<3, 3>(0, 0) + q;
-        dense.fixed_view_mut::<3, 3>(0, 0).copy_from(&block);
-        let structured = a.conjugate(&SymBlocks9::from_matrix(&sigma), &q).to_matrix();
-        assert!((dense - structured).amax() < 1e-13 * dense.amax());
+        for att in [Some(some_matrix(0.1)), None] {
+            let a = transition(0.37, att);
+            let g = M9::from_fn(|r, c| ((r * 9 + c) as f64 * 0.11).cos());
+            let sigma = g * g.transpose();
+            let q = some_matrix(9.0) * some_matrix(9.0).transpose();
+            let (h_acc_0, h_gyro_0, x_0) = (
+                Blocks3 { t: Matrix3::zeros(), ..some_blocks(1.0) },
+                some_blocks(4.0),
+                some_blocks(7.0),
+            );
+            let (mut cov, mut h_acc, mut h_gyro, mut cross) =
+                (SymBlocks9::from_matrix(&sigma), h_acc_0, h_gyro_0, [x_0]);
+            let mut out = Propagated {
+                cov: &mut cov,
+                h_acc: &mut h_acc,
+                h_gyro: &mut h_gyro,
+                cross: &mut cross,
+            };
+            out.shear(&a.v, a.c);
+            out.rotate(a.att.as_ref(), &q);
 
-        let x = Blocks3 { t: some_matrix(1.0), p: some_matrix(2.0), v: some_matrix(3.0) };
-        let dense = dense_a_shifted(&a) * x.to_matrix();
-        assert!((dense - a.apply(&x).to_matrix()).amax() < 1e-14);
+            let dense_a = dense_a_shifted(&a);
+            let mut dense = dense_a * sigma * dense_a.transpose();
+            let block = dense.fixed_view::<3, 3>(0, 0) + q;
+            dense.fixed_view_mut::<3, 3>(0, 0).copy_from(&block);
+            assert!((dense - cov.to_matrix()).amax() < 1e-13 * dense.amax());
+            // A leaves X with zero θ rows as it is.
+            assert!((dense_a * h_acc_0.to_matrix() - h_acc.to_matrix()).amax() < 1e-15);
+            assert!((dense_a * h_gyro_0.to_matrix() - h_gyro.to_matrix()).amax() < 1e-14);
+            assert!((dense_a * x_0.to_matrix() - cross[0].to_matrix()).amax() < 1e-14);
+        }
     }
 
     #[test]
-    fn noise_terms_equal_dense_ones() {
+    fn noise_and_input_terms_equal_dense_ones() {
         let params = PreintegrationParams::new(
             Vector3::new(0.0, 0.0, -9.81),
             Matrix3::from_diagonal(&Vector3::new(1e-4, 2e-4, 3e-4)),
@@ -646,15 +671,8 @@ mod tests {
         let (dt, before) = (0.01, 0.2);
         for lever in [None, Some(some_matrix(4.0))] {
             let c_theta = some_matrix(6.0);
-            let inputs = InputJacobians {
-                u: some_matrix(5.0),
-                c_theta,
-                q_tt: gyro_noise(&params, &c_theta, dt),
-                lever,
-                dt,
-                c: -(before + 0.5 * dt),
-                integration: None,
-            };
+            let inputs =
+                InputJacobians { u: some_matrix(5.0), c_theta, lever, dt, c: -(before + 0.5 * dt) };
             let (b, c) = (inputs.b().to_matrix(), inputs.c().to_matrix());
             // B, C in position coordinates, shifted.
             let b_position = SMatrix::<f64, 9, 3>::from_fn(|r, k| match r / 3 {
@@ -667,10 +685,16 @@ mod tests {
                 + c * (params.gyro_covariance() / dt) * c.transpose();
             let pp = dense.fixed_view::<3, 3>(3, 3) + params.integration_covariance() * dt;
             dense.fixed_view_mut::<3, 3>(3, 3).copy_from(&pp);
-            let mut s = SymBlocks9::zeros();
-            inputs.add_noise(&params, &mut s);
-            s.tt += inputs.q_tt;
+            let (mut s, mut h_acc, mut h_gyro) =
+                (SymBlocks9::zeros(), Blocks3::zeros(), Blocks3::zeros());
+            let mut out =
+                Propagated { cov: &mut s, h_acc: &mut h_acc, h_gyro: &mut h_gyro, cross: &mut [] };
+            out.add_noise(&params, &inputs, None);
+            out.subtract_inputs(&inputs);
+            s.tt += gyro_noise(&params, &c_theta, dt);
             assert!((dense - s.to_matrix()).amax() < 1e-14 * dense.amax());
+            assert!((h_acc.to_matrix() + b).amax() < 1e-17);
+            assert!((h_gyro.to_matrix() + c).amax() < 1e-17);
         }
     }
 }
