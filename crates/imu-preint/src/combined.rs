@@ -23,10 +23,9 @@ pub struct PreintegratedCombinedImu {
     pub(crate) core: Core,
     bias_acc_covariance: Matrix3<f64>,
     bias_gyro_covariance: Matrix3<f64>,
-    /// The 9×9 block, in the scheme's chart and shifted coordinates (as `PreintegratedImu`).
-    cov: SymBlocks9,
-    /// Cross-covariance of the 9 pre-integration errors (shifted) with `[b_a; b_g]`.
-    cross: SMatrix<f64, 9, 6>,
+    /// Cross-covariance of the 9 pre-integration errors (shifted, the scheme's chart) with
+    /// `b_a` and `b_g` (the 9×9 block is the core's).
+    cross: [Blocks3; 2],
     /// Covariance of `[b_a; b_g]`.
     bias_cov: SMatrix<f64, 6, 6>,
 }
@@ -57,8 +56,7 @@ impl PreintegratedCombinedImu {
             core: Core::new(params.imu().clone(), scheme, bias_hat)?,
             bias_acc_covariance: *params.bias_acc_covariance(),
             bias_gyro_covariance: *params.bias_gyro_covariance(),
-            cov: SymBlocks9::zeros(),
-            cross: SMatrix::zeros(),
+            cross: [Blocks3::zeros(); 2],
             bias_cov: SMatrix::zeros(),
         })
     }
@@ -66,8 +64,7 @@ impl PreintegratedCombinedImu {
     /// Starts a new interval with the bias estimate `bias_hat`.
     pub fn reset(&mut self, bias_hat: &ImuBias) {
         self.core.reset(bias_hat);
-        self.cov = SymBlocks9::zeros();
-        self.cross = SMatrix::zeros();
+        self.cross = [Blocks3::zeros(); 2];
         self.bias_cov = SMatrix::zeros();
     }
 
@@ -80,21 +77,15 @@ impl PreintegratedCombinedImu {
     ) -> Result<(), PreintError> {
         self.core.check(acc, gyro, dt_s, t)?;
         // Z = A X, X' = Z + G Sb, TL = A S Aᵀ + noise + X' Gᵀ + G Zᵀ.
-        let mut z = [rows(&self.cross, 0), rows(&self.cross, 3)];
-        let inputs = self.core.step(acc, gyro, dt_s, &mut self.cov, &mut z);
+        let jacobians = self.core.step(acc, gyro, dt_s);
+        let inputs = &jacobians.inputs;
         let g = join96(&inputs.b(), &inputs.c());
-        let z = join96(&z[0], &z[1]);
+        let z = join96(&jacobians.apply(&self.cross[0]), &jacobians.apply(&self.cross[1]));
         let cross = z + g * self.bias_cov;
         let coupling = cross * g.transpose() + g * z.transpose();
         let coupling = SymBlocks9::from_matrix(&((coupling + coupling.transpose()) * 0.5));
-        let s = &mut self.cov;
-        s.tt += coupling.tt;
-        s.tp += coupling.tp;
-        s.tv += coupling.tv;
-        s.pp += coupling.pp;
-        s.pv += coupling.pv;
-        s.vv += coupling.vv;
-        self.cross = cross;
+        self.core.prop.add_to_covariance(&coupling);
+        self.cross = [rows(&cross, 0), rows(&cross, 3)];
         let mut bias_cov = self.bias_cov;
         let ba = bias_cov.fixed_view::<3, 3>(0, 0) + self.bias_acc_covariance * dt_s;
         let bg = bias_cov.fixed_view::<3, 3>(3, 3) + self.bias_gyro_covariance * dt_s;
@@ -136,9 +127,9 @@ impl PreintegratedCombinedImu {
     /// The 15×15 covariance in the scheme's chart (position rows, not shifted).
     fn native_covariance(&self) -> SMatrix<f64, 15, 15> {
         let t = self.core.mean.delta_t_s();
-        let cross = join96(&rows(&self.cross, 0).unshifted(t), &rows(&self.cross, 3).unshifted(t));
+        let cross = join96(&self.cross[0].unshifted(t), &self.cross[1].unshifted(t));
         let mut m = SMatrix::<f64, 15, 15>::zeros();
-        m.fixed_view_mut::<9, 9>(0, 0).copy_from(&self.cov.unshifted(t).to_matrix());
+        m.fixed_view_mut::<9, 9>(0, 0).copy_from(&self.core.position_covariance());
         m.fixed_view_mut::<9, 6>(0, 9).copy_from(&cross);
         m.fixed_view_mut::<6, 9>(9, 0).copy_from(&cross.transpose());
         m.fixed_view_mut::<6, 6>(9, 9).copy_from(&self.bias_cov);

@@ -7,6 +7,7 @@ pub mod factor;
 pub mod interval;
 mod maths;
 pub mod motion;
+mod panel;
 pub mod params;
 pub mod preintegrated;
 mod step;

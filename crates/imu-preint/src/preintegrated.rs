@@ -10,8 +10,7 @@ use crate::interval::{check_finite_reading, for_each_piece, for_each_row};
 use crate::maths::{exp_jacobian_coefficients, exp_with, right_jacobian_with};
 use crate::params::PreintegrationParams;
 use crate::step::{
-    Blocks3, InputJacobians, Mean, Propagated, Scheme, SymBlocks9, body_readings, step_full,
-    step_mean,
+    Blocks3, Jacobians, Mean, Propagation, Scheme, body_readings, step_full, step_mean,
 };
 
 /// Pre-integrated rotation, position and velocity over `delta_t_s`, in the frame of the first
@@ -225,17 +224,15 @@ pub(crate) fn mean_delta(mean: &Mean, delta_t_s: f64) -> Delta {
     }
 }
 
-/// Mean plus bias Jacobians: everything but the covariance, shared by the plain and the
-/// combined forms.
+/// The mean with its bias Jacobians and 9×9 covariance, shared by the plain and the combined
+/// forms (the combined form adds its bias terms to the covariance).
 #[derive(Clone, Debug, PartialEq)]
 pub(crate) struct Core {
     pub(crate) mean: MeanPreintegration,
-    /// `∂ state/∂ b_a` in the scheme's own chart: tangent `∂ζ/∂b_a`; manifold
-    /// `[∂ΔR/∂b_a (right); ∂Δp/∂b_a; ∂Δv/∂b_a]` in the first sample's frame; the position rows
-    /// in shifted coordinates `y = p − Δt v` (`step.rs`).
-    pub(crate) h_acc: Blocks3,
-    /// `∂ state/∂ b_g`, likewise.
-    pub(crate) h_gyro: Blocks3,
+    /// The covariance and the bias Jacobians in the scheme's own chart (tangent: of `ζ`;
+    /// manifold: every error in the first sample's frame, the rotation's as a left
+    /// perturbation), position rows in shifted coordinates `y = p − Δt v` (`step.rs`).
+    pub(crate) prop: Propagation,
 }
 
 /// The bias-corrected deltas with their Jacobians with respect to the bias (rotation in right
@@ -263,35 +260,25 @@ impl Core {
     ) -> Result<Self, PreintError> {
         Ok(Self {
             mean: MeanPreintegration::new(params, scheme, bias_hat)?,
-            h_acc: Blocks3::zeros(),
-            h_gyro: Blocks3::zeros(),
+            prop: Propagation::zeros(),
         })
     }
 
     pub(crate) fn reset(&mut self, bias_hat: &ImuBias) {
         self.mean.reset(bias_hat);
-        self.h_acc = Blocks3::zeros();
-        self.h_gyro = Blocks3::zeros();
+        self.prop = Propagation::zeros();
     }
 
-    /// One reading, checked by [`Core::check`]: the mean and the bias Jacobians updated, `cov`
-    /// and `cross` propagated (see [`step_full`]); returns `B` and `C`.
+    /// One reading, checked by [`Core::check`]: the mean, the bias Jacobians and the covariance
+    /// propagated (see [`step_full`]); returns the sample's Jacobians.
     #[inline(always)]
-    pub(crate) fn step(
-        &mut self,
-        acc: &Vector3<f64>,
-        gyro: &Vector3<f64>,
-        dt_s: f64,
-        cov: &mut SymBlocks9,
-        cross: &mut [Blocks3],
-    ) -> InputJacobians {
+    pub(crate) fn step(&mut self, acc: &Vector3<f64>, gyro: &Vector3<f64>, dt_s: f64) -> Jacobians {
         let m = &mut self.mean;
         let body = body_readings(&m.params, &m.bias_hat, acc, gyro);
-        let mut out = Propagated { cov, h_acc: &mut self.h_acc, h_gyro: &mut self.h_gyro, cross };
-        let inputs = step_full(&m.params, &mut m.mean, &body, dt_s, m.delta_t_s, &mut out);
+        let jacobians = step_full(&m.params, &mut m.mean, &body, dt_s, m.delta_t_s, &mut self.prop);
         m.delta_t_s += dt_s;
         m.n_integrations += 1;
-        inputs
+        jacobians
     }
 
     /// Checks one reading and its time step (see [`MeanPreintegration`]).
@@ -348,12 +335,17 @@ impl Core {
     /// shifted coordinates, the manifold scheme's rotation rows as a left perturbation).
     pub(crate) fn position_bias_jacobians(&self) -> (Blocks3, Blocks3) {
         let t = self.mean.delta_t_s;
-        let (a, mut g) = (self.h_acc.unshifted(t), self.h_gyro.unshifted(t));
+        let (a, mut g) = (self.prop.acc().unshifted(t), self.prop.gyro().unshifted(t));
         if let Mean::Manifold { r, .. } = &self.mean.mean {
             // ∂b_a has no rotation rows.
             g.t = r.transpose() * g.t;
         }
         (a, g)
+    }
+
+    /// The 9×9 covariance in the scheme's chart with position rows (not shifted).
+    pub(crate) fn position_covariance(&self) -> SMatrix<f64, 9, 9> {
+        self.prop.covariance().unshifted(self.mean.delta_t_s).to_matrix()
     }
 
     pub(crate) fn bias_jacobians(&self) -> BiasJacobians {
@@ -446,10 +438,6 @@ pub(crate) fn conjugate_block_diagonal(
 #[derive(Clone, Debug, PartialEq)]
 pub struct PreintegratedImu {
     pub(crate) core: Core,
-    /// In the scheme's chart (tangent: GTSAM's; manifold: every error in the first sample's
-    /// frame, the rotation's as a left perturbation), in shifted coordinates `y = p − Δt v`
-    /// (`step.rs`).
-    cov: SymBlocks9,
 }
 
 impl PreintegratedImu {
@@ -459,13 +447,12 @@ impl PreintegratedImu {
         scheme: Scheme,
         bias_hat: ImuBias,
     ) -> Result<Self, PreintError> {
-        Ok(Self { core: Core::new(params, scheme, bias_hat)?, cov: SymBlocks9::zeros() })
+        Ok(Self { core: Core::new(params, scheme, bias_hat)? })
     }
 
     /// Starts a new interval with the bias estimate `bias_hat`.
     pub fn reset(&mut self, bias_hat: &ImuBias) {
         self.core.reset(bias_hat);
-        self.cov = SymBlocks9::zeros();
     }
 
     #[inline(always)]
@@ -477,7 +464,7 @@ impl PreintegratedImu {
         t: Option<Timestamp>,
     ) -> Result<(), PreintError> {
         self.core.check(acc, gyro, dt_s, t)?;
-        self.core.step(acc, gyro, dt_s, &mut self.cov, &mut []);
+        self.core.step(acc, gyro, dt_s);
         Ok(())
     }
 
@@ -514,11 +501,6 @@ impl PreintegratedImu {
         })
     }
 
-    /// The covariance in the scheme's chart with position rows (not shifted).
-    fn position_covariance(&self) -> SMatrix<f64, 9, 9> {
-        self.cov.unshifted(self.core.mean.delta_t_s).to_matrix()
-    }
-
     /// The deltas (integration bias).
     pub fn delta(&self) -> Delta {
         self.core.mean.delta()
@@ -537,19 +519,22 @@ impl PreintegratedImu {
     /// θ, p, v (tangent: of `ζ`; manifold: of `(ΔR, Δp, Δv)` with position and velocity errors
     /// in the frame of the latest sample).
     pub fn covariance(&self) -> SMatrix<f64, 9, 9> {
-        conjugate_block_diagonal(&self.core.to_gtsam_chart(), &self.position_covariance())
+        conjugate_block_diagonal(&self.core.to_gtsam_chart(), &self.core.position_covariance())
     }
     /// The covariance in Forster et al.'s chart (θ, p, v with additive position and velocity
     /// errors in the frame of the first sample), the manifold scheme's own.
     pub fn covariance_first_frame(&self) -> Option<SMatrix<f64, 9, 9>> {
         (self.core.mean.scheme == Scheme::Manifold).then(|| {
-            conjugate_block_diagonal(&self.core.to_first_frame_chart(), &self.position_covariance())
+            conjugate_block_diagonal(
+                &self.core.to_first_frame_chart(),
+                &self.core.position_covariance(),
+            )
         })
     }
     /// The covariance of the IMU factor's residual, GTSAM 4.3's `residualCovariance()`:
     /// tangent `D Σ Dᵀ` with `D = (J_r(θ), Rᵀ, Rᵀ)`; manifold `preintMeasCov`.
     pub fn residual_covariance(&self) -> SMatrix<f64, 9, 9> {
-        conjugate_block_diagonal(&self.core.to_residual_chart(), &self.position_covariance())
+        conjugate_block_diagonal(&self.core.to_residual_chart(), &self.core.position_covariance())
     }
     /// The bias Jacobians in Forster's convention (see [`BiasJacobians`]).
     pub fn bias_jacobians(&self) -> BiasJacobians {

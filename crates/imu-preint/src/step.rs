@@ -41,6 +41,10 @@ use crate::maths::{
     identity_plus_outer, mean_coefficients, right_jacobian_inverse_with, right_jacobian_with,
     rodrigues_like, symmetrized,
 };
+use crate::panel::{
+    Panel, Rows3, ZERO_PANEL, ZERO_ROWS3, block, cross_panel, matrix, sandwich, sandwiches,
+    times_panel_twice,
+};
 use crate::params::PreintegrationParams;
 
 /// The integration scheme.
@@ -102,10 +106,6 @@ pub(crate) struct SymBlocks9 {
 }
 
 impl SymBlocks9 {
-    pub(crate) fn zeros() -> Self {
-        let z = Matrix3::zeros();
-        Self { tt: z, tp: z, tv: z, pp: z, pv: z, vv: z }
-    }
     pub(crate) fn to_matrix(self) -> nalgebra::SMatrix<f64, 9, 9> {
         let mut m = nalgebra::SMatrix::<f64, 9, 9>::zeros();
         let blocks = [
@@ -143,70 +143,136 @@ impl SymBlocks9 {
     }
 }
 
-/// What one sample's linear propagation updates besides the mean, in shifted coordinates: the
-/// covariance, the bias Jacobians and any further 9×3 blocks that `A` carries (the combined
-/// form's cross-covariance with the biases).
+/// The linear part of the pre-integration in shifted coordinates: the 9×9 covariance (in the
+/// scheme's chart) and the bias Jacobians, laid out for the per-sample update.
 ///
-/// `A = P L` with `P = blkdiag(Aθθ, I, I)` and `L = I + N`, `N = [[0, 0, 0], [cV, 0, 0],
-/// [V, 0, 0]]`, so `A Σ Aᵀ = P (L Σ Lᵀ) Pᵀ`: [`Propagated::shear`] applies `L`,
-/// [`Propagated::rotate`] `P`.
-pub(crate) struct Propagated<'a> {
-    pub(crate) cov: &'a mut SymBlocks9,
-    /// `∂ state/∂ b_a`: its θ rows stay zero (`B` has none), so `A` leaves it as it is.
-    pub(crate) h_acc: &'a mut Blocks3,
-    /// `∂ state/∂ b_g`.
-    pub(crate) h_gyro: &'a mut Blocks3,
-    pub(crate) cross: &'a mut [Blocks3],
+/// One sample applies `A = P L` with `P = blkdiag(Aθθ, I, I)` and `L = I + N`,
+/// `N = [[0, 0, 0], [cV, 0, 0], [V, 0, 0]]` (`Σ ← A Σ Aᵀ`, `H ← A H`; [`Propagation::transition`]),
+/// then subtracts `B` and `C` from the bias Jacobians ([`Propagation::subtract_inputs`]) and adds
+/// the noise ([`Propagation::add_noise`]). `A` reaches the θ rows through `V` and `Aθθ` only,
+/// which act on them as one panel (module `panel`); the y and v rows take sums of those products.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Propagation {
+    /// The θ rows `[Σθθ | Σθy | Σθv | ∂θ/∂b_g]`.
+    theta: Panel,
+    /// `Σyy`, `Σyv`, `Σvv`.
+    yy: Rows3,
+    yv: Rows3,
+    vv: Rows3,
+    /// `∂y/∂b_a`, `∂v/∂b_a` (its θ rows are zero: `B` has none, so `A` leaves it as it is).
+    acc_y: Rows3,
+    acc_v: Rows3,
+    /// `∂y/∂b_g`, `∂v/∂b_g`.
+    gyro_y: Rows3,
+    gyro_v: Rows3,
 }
 
-impl Propagated<'_> {
-    /// `Σ ← L Σ Lᵀ` and `X ← L X`: the y and v rows take `cV` and `V` times the θ rows.
-    /// `L Σ Lᵀ = Σ + NΣ + (NΣ)ᵀ + NΣNᵀ` needs only `W = V Σ_θ•` and `G = V Σ_θθ Vᵀ`: four 3×3
-    /// products, one of them filling only the upper triangle; each block is written as soon as
-    /// it is known.
-    #[inline(always)]
-    fn shear(&mut self, v: &Matrix3<f64>, c: f64) {
-        let s = &mut *self.cov;
-        // W_θ = V Σ_θθ, G = W_θ Vᵀ (symmetric).
-        let w_t = v * s.tt;
-        let g = upper_mul_transpose_plus(&w_t, v, &Matrix3::zeros());
-        let x_t = w_t.transpose();
-        // y rows: W_y = V Σ_θy.
-        let w_y = v * s.tp;
-        let w_yt = w_y.transpose();
-        s.pp = symmetric_upper_sum(&(w_y + w_yt), c, &(g * (c * c) + s.pp));
-        // v rows: W_v = V Σ_θv.
-        let w_v = v * s.tv;
-        s.pv += w_v * c + w_yt + g * c;
-        s.vv = symmetric_upper_sum(&(w_v + w_v.transpose()), 1.0, &(g + s.vv));
-        // θ rows (P is applied by `rotate`).
-        s.tp += x_t * c;
-        s.tv += x_t;
-        let shear_rows = |x: &mut Blocks3| {
-            let w = v * x.t;
-            x.p += w * c;
-            x.v += w;
-        };
-        shear_rows(self.h_gyro);
-        self.cross.iter_mut().for_each(shear_rows);
+impl Propagation {
+    pub(crate) fn zeros() -> Self {
+        let z = ZERO_ROWS3;
+        Self { theta: ZERO_PANEL, yy: z, yv: z, vv: z, acc_y: z, acc_v: z, gyro_y: z, gyro_v: z }
     }
 
-    /// `Σ ← P Σ Pᵀ + blkdiag(Qθθ, 0, 0)` and `X ← P X` (`att`: `Aθθ`, `None` for the identity
-    /// of the manifold scheme): three 3×3 products, one of them half. `q_tt` (the gyroscope
-    /// noise of the θ block) is folded into the last.
+    /// The covariance (shifted coordinates).
+    pub(crate) fn covariance(&self) -> SymBlocks9 {
+        SymBlocks9 {
+            tt: block(&self.theta, 0),
+            tp: block(&self.theta, 3),
+            tv: block(&self.theta, 6),
+            pp: matrix(&self.yy),
+            pv: matrix(&self.yv),
+            vv: matrix(&self.vv),
+        }
+    }
+
+    /// `∂ state/∂ b_a`, rows θ, y, v.
+    pub(crate) fn acc(&self) -> Blocks3 {
+        Blocks3 { t: Matrix3::zeros(), p: matrix(&self.acc_y), v: matrix(&self.acc_v) }
+    }
+
+    /// `∂ state/∂ b_g`, rows θ, y, v.
+    pub(crate) fn gyro(&self) -> Blocks3 {
+        Blocks3 { t: block(&self.theta, 9), p: matrix(&self.gyro_y), v: matrix(&self.gyro_v) }
+    }
+
+    /// `Σ += S` for a symmetric `S` (shifted coordinates).
+    pub(crate) fn add_to_covariance(&mut self, s: &SymBlocks9) {
+        for r in 0..3 {
+            for k in 0..3 {
+                self.theta[r][k] += s.tt[(r, k)];
+                self.theta[r][3 + k] += s.tp[(r, k)];
+                self.theta[r][6 + k] += s.tv[(r, k)];
+                self.yy[r][k] += s.pp[(r, k)];
+                self.yv[r][k] += s.pv[(r, k)];
+                self.vv[r][k] += s.vv[(r, k)];
+            }
+        }
+    }
+
+    /// `Σ ← A Σ Aᵀ`, `H ← A H` for the tangent scheme.
+    ///
+    /// With `W = V [Σθθ | Σθy | Σθv | Yθ]`, `G = Wθ Vᵀ = V Σθθ Vᵀ`,
+    /// `[M | …] = Aθθ [Σθθ | Σθy | Σθv | Yθ]` and `N = M Vᵀ`:
+    /// `Σyy += c (Wy + Wyᵀ) + c² G`, `Σyv += c Wv + Wyᵀ + c G`, `Σvv += Wv + Wvᵀ + G`,
+    /// `Yy += c Wh`, `Yv += Wh` (that is `L`); `Σθθ ← M Aθθᵀ`, `Σθy ← Aθθ Σθy + c N`,
+    /// `Σθv ← Aθθ Σθv + N`, `Yθ ← Aθθ Yθ` (that is `P` after `L`). The products are two panel
+    /// kernels: `[V; Aθθ]·panel`, then `Wθ Vᵀ`, `M Vᵀ`, `M Aθθᵀ`.
     #[inline(always)]
-    fn rotate(&mut self, att: Option<&Matrix3<f64>>, q_tt: &Matrix3<f64>) {
-        let s = &mut *self.cov;
-        let Some(att) = att else {
-            s.tt += q_tt;
-            return;
-        };
-        s.tp = att * s.tp;
-        s.tv = att * s.tv;
-        s.tt = upper_mul_transpose_plus(&(att * s.tt), att, q_tt);
-        self.h_gyro.t = att * self.h_gyro.t;
-        for x in self.cross.iter_mut() {
-            x.t = att * x.t;
+    pub(crate) fn transition(&mut self, v: &Matrix3<f64>, att: &Matrix3<f64>, c: f64) {
+        // Borrowed, not destructured: moving them out is a memcpy.
+        let wp = times_panel_twice(v, att, &self.theta);
+        let (w, p) = (&wp[0], &wp[1]);
+        let gnt = sandwiches(w, p, v, att);
+        let (g, n, t) = (&gnt[0], &gnt[1], &gnt[2]);
+        self.shear_rows(w, g, c);
+        for r in 0..3 {
+            for k in 0..3 {
+                // M Aθθᵀ is symmetric: its upper triangle, mirrored.
+                self.theta[r][k] = if r <= k { t[r][k] } else { t[k][r] };
+                self.theta[r][3 + k] = p[r][3 + k] + n[r][k] * c;
+                self.theta[r][6 + k] = p[r][6 + k] + n[r][k];
+                self.theta[r][9 + k] = p[r][9 + k];
+            }
+        }
+    }
+
+    /// `Σ ← A Σ Aᵀ`, `H ← A H` for the manifold scheme: `Aθθ = I` and `V = u^`, so only `L`,
+    /// with `W = u × [Σθθ | Σθy | Σθv | Yθ]` column by column, and `Σθy += c Wθᵀ`,
+    /// `Σθv += Wθᵀ` (see [`Propagation::transition`]).
+    #[inline(always)]
+    pub(crate) fn skew_transition(&mut self, u: &Vector3<f64>, c: f64) {
+        let w = cross_panel(u, &self.theta);
+        self.shear_rows(&w, &sandwich(&w, &skew(u)), c);
+        for r in 0..3 {
+            for k in 0..3 {
+                // Wθᵀ = Σθθ Vᵀ.
+                let wt = w[k][r];
+                self.theta[r][3 + k] += wt * c;
+                self.theta[r][6 + k] += wt;
+            }
+        }
+    }
+
+    /// The y and v rows of `L Σ Lᵀ` and `L H` from `W` and `G` (see [`Propagation::transition`]).
+    #[inline(always)]
+    fn shear_rows(&mut self, w: &Panel, g: &Rows3, c: f64) {
+        let cc = c * c;
+        // G is symmetric: its upper triangle.
+        let g = |r: usize, k: usize| if r <= k { g[r][k] } else { g[k][r] };
+        for r in 0..3 {
+            for k in r..3 {
+                let yy = (w[r][3 + k] + w[k][3 + r]) * c + (g(r, k) * cc + self.yy[r][k]);
+                let vv = (w[r][6 + k] + w[k][6 + r]) + (g(r, k) + self.vv[r][k]);
+                (self.yy[r][k], self.yy[k][r]) = (yy, yy);
+                (self.vv[r][k], self.vv[k][r]) = (vv, vv);
+            }
+        }
+        for r in 0..3 {
+            for k in 0..3 {
+                self.yv[r][k] += w[r][6 + k] * c + w[k][3 + r] + g(r, k) * c;
+                self.gyro_y[r][k] += w[r][9 + k] * c;
+                self.gyro_v[r][k] += w[r][9 + k];
+            }
         }
     }
 
@@ -216,87 +282,98 @@ impl Propagated<'_> {
     fn subtract_inputs(&mut self, inputs: &InputJacobians) {
         let dt = inputs.dt;
         let cdt = inputs.c * dt;
-        let (h_acc, h_gyro) = (&mut *self.h_acc, &mut *self.h_gyro);
-        h_gyro.t -= inputs.c_theta;
-        if let Some(l) = &inputs.lever {
-            h_gyro.p -= l * cdt;
-            h_gyro.v -= l * dt;
+        for r in 0..3 {
+            for k in 0..3 {
+                self.theta[r][9 + k] -= inputs.c_theta[(r, k)];
+                self.acc_y[r][k] -= inputs.u[(r, k)] * cdt;
+                self.acc_v[r][k] -= inputs.u[(r, k)] * dt;
+            }
         }
-        h_acc.p -= inputs.u * cdt;
-        h_acc.v -= inputs.u * dt;
+        if let Some(l) = &inputs.lever {
+            for r in 0..3 {
+                for k in 0..3 {
+                    self.gyro_y[r][k] -= l[(r, k)] * cdt;
+                    self.gyro_v[r][k] -= l[(r, k)] * dt;
+                }
+            }
+        }
     }
 
-    /// `Σ += B (Σ_a/dt) Bᵀ + C (Σ_g/dt) Cᵀ + Σ_int dt` (position block), except the θ block of
-    /// the gyroscope term (which `rotate` adds). `integration` is the integration noise of the
-    /// position block when it is not isotropic and not simply `Σ_int dt` (manifold:
-    /// `R Σ_int Rᵀ dt` in the first sample's frame).
+    /// `Σ += B (Σ_a/dt) Bᵀ + C (Σ_g/dt) Cᵀ + Σ_int dt` (position block), with `q_tt` the θ block
+    /// of the gyroscope term. `integration` is the integration noise of the position block when
+    /// it is not isotropic and not simply `Σ_int dt` (manifold: `R Σ_int Rᵀ dt` in the first
+    /// sample's frame).
     #[inline(always)]
     fn add_noise(
         &mut self,
         params: &PreintegrationParams,
         inputs: &InputJacobians,
+        q_tt: &Matrix3<f64>,
         integration: Option<Matrix3<f64>>,
     ) {
-        let s = &mut *self.cov;
         let (dt, c) = (inputs.dt, inputs.c);
+        for r in 0..3 {
+            for k in 0..3 {
+                self.theta[r][k] += q_tt[(r, k)];
+            }
+        }
         // B Σa Bᵀ / dt with Q = U Σa Uᵀ: yy += c² dt Q, yv += c dt Q, vv += dt Q.
         match params.accel_isotropic {
             // U is a rotation, so U (σ² I) Uᵀ = σ² I.
             Some(s2) => {
                 let (a, b, d) = (s2 * c * c * dt, s2 * c * dt, s2 * dt);
                 for k in 0..3 {
-                    s.pp[(k, k)] += a;
-                    s.pv[(k, k)] += b;
-                    s.vv[(k, k)] += d;
+                    self.yy[k][k] += a;
+                    self.yv[k][k] += b;
+                    self.vv[k][k] += d;
                 }
             }
             None => {
                 let u = &inputs.u;
                 let qa = symmetrized(&(u * params.accel_covariance() * u.transpose()));
-                s.pp += qa * (c * c * dt);
-                s.pv += qa * (c * dt);
-                s.vv += qa * dt;
+                self.add_position_velocity(&qa, c * c * dt, c * dt, dt);
             }
         }
         match (params.integration_isotropic, integration) {
             (Some(s2), _) => {
                 let q = s2 * dt;
                 for k in 0..3 {
-                    s.pp[(k, k)] += q;
+                    self.yy[k][k] += q;
                 }
             }
-            (None, Some(m)) => s.pp += m,
-            (None, None) => s.pp += params.integration_covariance() * dt,
+            (None, m) => {
+                let m = m.unwrap_or_else(|| params.integration_covariance() * dt);
+                for r in 0..3 {
+                    for k in 0..3 {
+                        self.yy[r][k] += m[(r, k)];
+                    }
+                }
+            }
         }
         if let Some(l) = &inputs.lever {
             let lt = l.transpose();
             let qkl = inputs.c_theta * params.gyro_covariance() * lt;
             let ql = symmetrized(&(l * params.gyro_covariance() * lt));
-            s.tp += qkl * c;
-            s.tv += qkl;
-            s.pp += ql * (c * c * dt);
-            s.pv += ql * (c * dt);
-            s.vv += ql * dt;
+            for r in 0..3 {
+                for k in 0..3 {
+                    self.theta[r][3 + k] += qkl[(r, k)] * c;
+                    self.theta[r][6 + k] += qkl[(r, k)];
+                }
+            }
+            self.add_position_velocity(&ql, c * c * dt, c * dt, dt);
         }
     }
-}
 
-/// The symmetric matrix with the upper triangle of `c·x + m`.
-#[inline(always)]
-fn symmetric_upper_sum(x: &Matrix3<f64>, c: f64, m: &Matrix3<f64>) -> Matrix3<f64> {
-    let e = |r: usize, k: usize| x[(r, k)] * c + m[(r, k)];
-    let (m00, m01, m02, m11, m12, m22) = (e(0, 0), e(0, 1), e(0, 2), e(1, 1), e(1, 2), e(2, 2));
-    Matrix3::new(m00, m01, m02, m01, m11, m12, m02, m12, m22)
-}
-
-/// `a bᵀ + c` for a sum known to be symmetric: the upper triangle is computed and mirrored.
-#[inline(always)]
-fn upper_mul_transpose_plus(a: &Matrix3<f64>, b: &Matrix3<f64>, c: &Matrix3<f64>) -> Matrix3<f64> {
-    let e = |r: usize, k: usize| {
-        a[(r, 0)] * b[(k, 0)] + a[(r, 1)] * b[(k, 1)] + a[(r, 2)] * b[(k, 2)] + c[(r, k)]
-    };
-    let (m00, m01, m02, m11, m12, m22) = (e(0, 0), e(0, 1), e(0, 2), e(1, 1), e(1, 2), e(2, 2));
-    Matrix3::new(m00, m01, m02, m01, m11, m12, m02, m12, m22)
+    /// `Σyy += a Q`, `Σyv += b Q`, `Σvv += d Q`.
+    fn add_position_velocity(&mut self, q: &Matrix3<f64>, a: f64, b: f64, d: f64) {
+        for r in 0..3 {
+            for k in 0..3 {
+                self.yy[r][k] += q[(r, k)] * a;
+                self.yv[r][k] += q[(r, k)] * b;
+                self.vv[r][k] += q[(r, k)] * d;
+            }
+        }
+    }
 }
 
 /// `B` and `C` of the module doc in shifted coordinates: `U`, `Cθ` and `L` (the lever-arm
@@ -324,6 +401,28 @@ impl InputJacobians {
             None => Blocks3 { t: self.c_theta, p: Matrix3::zeros(), v: Matrix3::zeros() },
             Some(l) => Blocks3 { t: self.c_theta, p: l * (self.c * dt), v: l * dt },
         }
+    }
+}
+
+/// `A`, `B` and `C` of one sample (the combined form's cross-covariance and coupling need them).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Jacobians {
+    pub(crate) v: Matrix3<f64>,
+    /// `Aθθ`; `None` for the identity (manifold scheme).
+    pub(crate) att: Option<Matrix3<f64>>,
+    pub(crate) inputs: InputJacobians,
+}
+
+impl Jacobians {
+    /// `A · X` for a 9×3 `X` (rows θ, y, v).
+    pub(crate) fn apply(&self, x: &Blocks3) -> Blocks3 {
+        let w = self.v * x.t;
+        let c = self.inputs.c;
+        let t = match &self.att {
+            Some(att) => att * x.t,
+            None => x.t,
+        };
+        Blocks3 { t, p: w * c + x.p, v: w + x.v }
     }
 }
 
@@ -435,14 +534,12 @@ fn rotate(phi: &Vector3<f64>, a: f64, b: f64, x: &Vector3<f64>) -> Vector3<f64> 
     x + px * a + phi.cross(&px) * b
 }
 
-/// One sample held over `dt` (`delta_t_s` integrated before it): the mean updated, and `A`,
-/// `B`, `C` of the module doc applied to `out` (`Σ ← A Σ Aᵀ + noise`, `H ← A H − [B C]`,
-/// `X ← A X`). Returns `B` and `C` (the combined form's coupling needs them).
+/// One sample held over `dt` (`delta_t_s` integrated before it): the mean updated and `prop`
+/// propagated with `A`, `B`, `C` of the module doc and the noise; returns them (the combined
+/// form needs them).
 ///
-/// Each Jacobian block is computed just before its products and is dead after them, in the
-/// order `V`, `Aθθ`, `B` and `C`: the whole update is one straight-line block, and computing
-/// every block first (36 values live at once, with SSE2's sixteen registers) spilled a tenth
-/// more instructions (measured with callgrind and the imu bench).
+/// The transition is applied as soon as `V` and `Aθθ` are known, before `B`, `C` and the noise
+/// are formed: the panel kernels are calls, and everything live across them is spilled.
 #[inline(always)]
 pub(crate) fn step_full(
     params: &PreintegrationParams,
@@ -450,8 +547,8 @@ pub(crate) fn step_full(
     body: &BodyReadings,
     dt: f64,
     delta_t_s: f64,
-    out: &mut Propagated<'_>,
-) -> InputJacobians {
+    prop: &mut Propagation,
+) -> Jacobians {
     let dt22 = 0.5 * dt * dt;
     let c = -(delta_t_s + 0.5 * dt);
     match mean {
@@ -460,10 +557,13 @@ pub(crate) fn step_full(
             let k = Coefficients::new(t2);
             let a_nav = rotate(theta, k.a, k.b, &body.acc);
             // ∂(R a)/∂θ dt = R (−a)^ J_r(θ) dt = −(R a dt)^ J_l(θ), as R J_r(θ) = J_l(θ).
-            out.shear(
-                &hat_mul(&(a_nav * -dt), &rodrigues_like(theta, 1.0 - k.c * t2, k.b, k.c)),
-                c,
-            );
+            let v_block = hat_mul(&(a_nav * -dt), &rodrigues_like(theta, 1.0 - k.c * t2, k.b, k.c));
+            // ∂(J_r⁻¹(θ) ω)/∂θ is linear in ω: times dt it is the derivative for ω dt.
+            let mut att = d_right_jacobian_inverse_times(theta, &(body.omega * dt), k.d, k.dd);
+            att[(0, 0)] += 1.0;
+            att[(1, 1)] += 1.0;
+            att[(2, 2)] += 1.0;
+            prop.transition(&v_block, &att, c);
             let jr_inv = right_jacobian_inverse_with(theta, t2, k.d);
             let c_theta = times_sensor_rotation(params, &jr_inv) * dt;
             let q_tt = match params.gyro_isotropic {
@@ -475,12 +575,6 @@ pub(crate) fn step_full(
                 }
                 None => gyro_noise(params, &c_theta, dt),
             };
-            // ∂(J_r⁻¹(θ) ω)/∂θ is linear in ω: times dt it is the derivative for ω dt.
-            let mut att = d_right_jacobian_inverse_times(theta, &(body.omega * dt), k.d, k.dd);
-            att[(0, 0)] += 1.0;
-            att[(1, 1)] += 1.0;
-            att[(2, 2)] += 1.0;
-            out.rotate(Some(&att), &q_tt);
             let r = exp_with(theta, t2, k.a, k.b);
             let inputs = InputJacobians {
                 u: times_sensor_rotation(params, &r),
@@ -489,23 +583,23 @@ pub(crate) fn step_full(
                 dt,
                 c,
             };
-            out.subtract_inputs(&inputs);
-            out.add_noise(params, &inputs, None);
+            prop.subtract_inputs(&inputs);
+            prop.add_noise(params, &inputs, &q_tt, None);
             let w_tangent = jr_inv * body.omega;
             *p += *v * dt + a_nav * dt22;
             *v += a_nav * dt;
             *theta += w_tangent * dt;
-            inputs
+            Jacobians { v: v_block, att: Some(att), inputs }
         }
         Mean::Manifold { r, p, v } => {
-            let phi = body.omega * dt;
-            let t2 = phi.norm_squared();
-            let (a, b, cc) = exp_jacobian_coefficients(t2);
             let r_old = *r;
             let a_nav = r_old * body.acc;
             // Rotation errors in the first sample's frame (left perturbation): Aθθ = I and
             // ∂(ΔR a)/∂φ dt = −(ΔR a dt)^.
-            out.shear(&skew(&(a_nav * -dt)), c);
+            let u = a_nav * -dt;
+            let phi = body.omega * dt;
+            let t2 = phi.norm_squared();
+            let (a, b, cc) = exp_jacobian_coefficients(t2);
             let r_new = r_old * exp_with(&phi, t2, a, b);
             // Cθ = ΔR_ik+1 J_r(ω dt) bRs dt.
             let jr = right_jacobian_with(&phi, t2, b, cc);
@@ -520,7 +614,6 @@ pub(crate) fn step_full(
                 }
                 None => gyro_noise(params, &c_theta, dt),
             };
-            out.rotate(None, &q_tt);
             let inputs = InputJacobians {
                 u: times_sensor_rotation(params, &r_old),
                 c_theta,
@@ -528,7 +621,10 @@ pub(crate) fn step_full(
                 dt,
                 c,
             };
-            out.subtract_inputs(&inputs);
+            // Late: the panel kernel's wide loads wait for the previous sample's narrow stores to
+            // the panel, so they need that many instructions in between (measured: 86 -> 80 ns).
+            prop.skew_transition(&u, c);
+            prop.subtract_inputs(&inputs);
             // GTSAM adds Σ_int dt to the position block in the frame of the latest sample; in
             // the first sample's frame that is R Σ_int Rᵀ dt (σ² I dt when isotropic).
             let integration = match params.integration_isotropic {
@@ -538,11 +634,11 @@ pub(crate) fn step_full(
                         * dt,
                 ),
             };
-            out.add_noise(params, &inputs, integration);
+            prop.add_noise(params, &inputs, &q_tt, integration);
             *p += *v * dt + a_nav * dt22;
             *v += a_nav * dt;
             *r = r_new;
-            inputs
+            Jacobians { v: skew(&u), att: None, inputs }
         }
     }
 }
@@ -624,38 +720,53 @@ mod tests {
         assert!((x.unshifted(before).to_matrix() - (k * x.to_matrix())).amax() < 1e-15);
     }
 
+    /// A propagation holding `cov`, `acc` (its θ rows zero) and `gyro`.
+    fn propagation(cov: &SymBlocks9, acc: &Blocks3, gyro: &Blocks3) -> Propagation {
+        let rows = |m: &Matrix3<f64>| -> Rows3 {
+            std::array::from_fn(|r| std::array::from_fn(|k| m[(r, k)]))
+        };
+        let mut p = Propagation::zeros();
+        p.add_to_covariance(cov);
+        p.acc_y = rows(&acc.p);
+        p.acc_v = rows(&acc.v);
+        for r in 0..3 {
+            for k in 0..3 {
+                p.theta[r][9 + k] = gyro.t[(r, k)];
+            }
+        }
+        p.gyro_y = rows(&gyro.p);
+        p.gyro_v = rows(&gyro.v);
+        p
+    }
+
     #[test]
     fn structured_products_equal_dense_ones() {
+        let u = Vector3::new(0.3, -0.7, 0.2);
         for att in [Some(some_matrix(0.1)), None] {
-            let a = transition(0.37, att);
+            let mut a = transition(0.37, att);
+            if att.is_none() {
+                a.v = skew(&u);
+            }
             let g = M9::from_fn(|r, c| ((r * 9 + c) as f64 * 0.11).cos());
             let sigma = g * g.transpose();
-            let q = some_matrix(9.0) * some_matrix(9.0).transpose();
-            let (h_acc_0, h_gyro_0, x_0) = (
-                Blocks3 { t: Matrix3::zeros(), ..some_blocks(1.0) },
-                some_blocks(4.0),
-                some_blocks(7.0),
-            );
-            let (mut cov, mut h_acc, mut h_gyro, mut cross) =
-                (SymBlocks9::from_matrix(&sigma), h_acc_0, h_gyro_0, [x_0]);
-            let mut out = Propagated {
-                cov: &mut cov,
-                h_acc: &mut h_acc,
-                h_gyro: &mut h_gyro,
-                cross: &mut cross,
-            };
-            out.shear(&a.v, a.c);
-            out.rotate(a.att.as_ref(), &q);
-
+            let acc = Blocks3 { t: Matrix3::zeros(), ..some_blocks(1.0) };
+            let gyro = some_blocks(4.0);
+            let mut prop = propagation(&SymBlocks9::from_matrix(&sigma), &acc, &gyro);
+            match &a.att {
+                Some(att) => prop.transition(&a.v, att, a.c),
+                None => prop.skew_transition(&u, a.c),
+            }
             let dense_a = dense_a_shifted(&a);
-            let mut dense = dense_a * sigma * dense_a.transpose();
-            let block = dense.fixed_view::<3, 3>(0, 0) + q;
-            dense.fixed_view_mut::<3, 3>(0, 0).copy_from(&block);
-            assert!((dense - cov.to_matrix()).amax() < 1e-13 * dense.amax());
-            // A leaves X with zero θ rows as it is.
-            assert!((dense_a * h_acc_0.to_matrix() - h_acc.to_matrix()).amax() < 1e-15);
-            assert!((dense_a * h_gyro_0.to_matrix() - h_gyro.to_matrix()).amax() < 1e-14);
-            assert!((dense_a * x_0.to_matrix() - cross[0].to_matrix()).amax() < 1e-14);
+            let dense = dense_a * sigma * dense_a.transpose();
+            let cov = prop.covariance().to_matrix();
+            assert!((dense - cov).amax() < 1e-13 * dense.amax());
+            assert_eq!(cov, cov.transpose());
+            // A leaves a 9×3 block with zero θ rows as it is.
+            assert!((dense_a * acc.to_matrix() - prop.acc().to_matrix()).amax() < 1e-15);
+            assert!((dense_a * gyro.to_matrix() - prop.gyro().to_matrix()).amax() < 1e-14);
+            let inputs = InputJacobians { u: a.v, c_theta: a.v, lever: None, dt: DT, c: a.c };
+            let j = Jacobians { v: a.v, att: a.att, inputs };
+            assert!((dense_a * gyro.to_matrix() - j.apply(&gyro).to_matrix()).amax() < 1e-14);
         }
     }
 
@@ -685,16 +796,12 @@ mod tests {
                 + c * (params.gyro_covariance() / dt) * c.transpose();
             let pp = dense.fixed_view::<3, 3>(3, 3) + params.integration_covariance() * dt;
             dense.fixed_view_mut::<3, 3>(3, 3).copy_from(&pp);
-            let (mut s, mut h_acc, mut h_gyro) =
-                (SymBlocks9::zeros(), Blocks3::zeros(), Blocks3::zeros());
-            let mut out =
-                Propagated { cov: &mut s, h_acc: &mut h_acc, h_gyro: &mut h_gyro, cross: &mut [] };
-            out.add_noise(&params, &inputs, None);
-            out.subtract_inputs(&inputs);
-            s.tt += gyro_noise(&params, &c_theta, dt);
-            assert!((dense - s.to_matrix()).amax() < 1e-14 * dense.amax());
-            assert!((h_acc.to_matrix() + b).amax() < 1e-17);
-            assert!((h_gyro.to_matrix() + c).amax() < 1e-17);
+            let mut prop = Propagation::zeros();
+            prop.add_noise(&params, &inputs, &gyro_noise(&params, &c_theta, dt), None);
+            prop.subtract_inputs(&inputs);
+            assert!((dense - prop.covariance().to_matrix()).amax() < 1e-14 * dense.amax());
+            assert!((prop.acc().to_matrix() + b).amax() < 1e-17);
+            assert!((prop.gyro().to_matrix() + c).amax() < 1e-17);
         }
     }
 }
