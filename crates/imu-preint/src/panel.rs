@@ -15,14 +15,25 @@
 
 use nalgebra::Matrix3;
 
-/// Three rows of twelve: the θ rows of `[Σθθ | Σθy | Σθv | ∂θ/∂b_g]`.
-pub(crate) type Panel = [[f64; 12]; 3];
+/// The columns of a panel row.
+pub(crate) const WIDTH: usize = 12;
+/// Where `Σθθ` starts in a row.
+pub(crate) const TT: usize = 0;
+/// Where `Σθy` starts in a row.
+pub(crate) const TY: usize = 3;
+/// Where `Σθv` starts in a row.
+pub(crate) const TV: usize = 6;
+/// Where `∂θ/∂b_g` starts in a row.
+pub(crate) const TH: usize = 9;
+
+/// Three rows: the θ rows of `[Σθθ | Σθy | Σθv | ∂θ/∂b_g]`.
+pub(crate) type Panel = [[f64; WIDTH]; 3];
 
 /// A 3×3 matrix row by row.
 pub(crate) type Rows3 = [[f64; 3]; 3];
 
 /// The zero panel.
-pub(crate) const ZERO_PANEL: Panel = [[0.0; 12]; 3];
+pub(crate) const ZERO_PANEL: Panel = [[0.0; WIDTH]; 3];
 
 /// The zero 3×3 matrix.
 pub(crate) const ZERO_ROWS3: Rows3 = [[0.0; 3]; 3];
@@ -31,7 +42,7 @@ pub(crate) const ZERO_ROWS3: Rows3 = [[0.0; 3]; 3];
 #[inline(always)]
 fn times(m: &Matrix3<f64>, panel: &Panel, out: &mut Panel) {
     for r in 0..3 {
-        for j in 0..12 {
+        for j in 0..WIDTH {
             out[r][j] = m[(r, 0)] * panel[0][j] + m[(r, 1)] * panel[1][j] + m[(r, 2)] * panel[2][j];
         }
     }
@@ -42,7 +53,7 @@ fn times(m: &Matrix3<f64>, panel: &Panel, out: &mut Panel) {
 pub(crate) fn cross_panel(u: &nalgebra::Vector3<f64>, panel: &Panel) -> Panel {
     let mut out = ZERO_PANEL;
     let p = panel;
-    for j in 0..12 {
+    for j in 0..WIDTH {
         out[0][j] = u.y * p[2][j] - u.z * p[1][j];
         out[1][j] = u.z * p[0][j] - u.x * p[2][j];
         out[2][j] = u.x * p[1][j] - u.y * p[0][j];
@@ -112,7 +123,7 @@ mod tests {
         for (b, m) in blocks.iter().enumerate() {
             for r in 0..3 {
                 for k in 0..3 {
-                    panel[r][3 * b + k] = m[(r, k)];
+                    panel[r][[TT, TY, TV, TH][b] + k] = m[(r, k)];
                 }
             }
         }
@@ -121,9 +132,9 @@ mod tests {
         let u = nalgebra::Vector3::new(0.3, -0.7, 1.1);
         let cross = cross_panel(&u, &panel);
         for (b, m) in blocks.iter().enumerate() {
-            assert!((block(&out[0], 3 * b) - v * m).amax() < 1e-15);
-            assert!((block(&out[1], 3 * b) - a * m).amax() < 1e-15);
-            assert!((block(&cross, 3 * b) - u.cross_matrix() * m).amax() < 1e-15);
+            assert!((block(&out[0], [TT, TY, TV, TH][b]) - v * m).amax() < 1e-15);
+            assert!((block(&out[1], [TT, TY, TV, TH][b]) - a * m).amax() < 1e-15);
+            assert!((block(&cross, [TT, TY, TV, TH][b]) - u.cross_matrix() * m).amax() < 1e-15);
         }
         let [g, n, t] = sandwiches(&out[0], &out[1], &v, &a);
         assert_eq!(sandwich(&out[0], &v), g);

@@ -42,8 +42,8 @@ use crate::maths::{
     rodrigues_like, symmetrized,
 };
 use crate::panel::{
-    Panel, Rows3, ZERO_PANEL, ZERO_ROWS3, block, cross_panel, matrix, sandwich, sandwiches,
-    times_panel_twice,
+    Panel, Rows3, TH, TT, TV, TY, ZERO_PANEL, ZERO_ROWS3, block, cross_panel, matrix, sandwich,
+    sandwiches, times_panel_twice,
 };
 use crate::params::PreintegrationParams;
 
@@ -176,9 +176,9 @@ impl Propagation {
     /// The covariance (shifted coordinates).
     pub(crate) fn covariance(&self) -> SymBlocks9 {
         SymBlocks9 {
-            tt: block(&self.theta, 0),
-            tp: block(&self.theta, 3),
-            tv: block(&self.theta, 6),
+            tt: block(&self.theta, TT),
+            tp: block(&self.theta, TY),
+            tv: block(&self.theta, TV),
             pp: matrix(&self.yy),
             pv: matrix(&self.yv),
             vv: matrix(&self.vv),
@@ -192,16 +192,16 @@ impl Propagation {
 
     /// `∂ state/∂ b_g`, rows θ, y, v.
     pub(crate) fn gyro(&self) -> Blocks3 {
-        Blocks3 { t: block(&self.theta, 9), p: matrix(&self.gyro_y), v: matrix(&self.gyro_v) }
+        Blocks3 { t: block(&self.theta, TH), p: matrix(&self.gyro_y), v: matrix(&self.gyro_v) }
     }
 
     /// `Σ += S` for a symmetric `S` (shifted coordinates).
     pub(crate) fn add_to_covariance(&mut self, s: &SymBlocks9) {
         for r in 0..3 {
             for k in 0..3 {
-                self.theta[r][k] += s.tt[(r, k)];
-                self.theta[r][3 + k] += s.tp[(r, k)];
-                self.theta[r][6 + k] += s.tv[(r, k)];
+                self.theta[r][TT + k] += s.tt[(r, k)];
+                self.theta[r][TY + k] += s.tp[(r, k)];
+                self.theta[r][TV + k] += s.tv[(r, k)];
                 self.yy[r][k] += s.pp[(r, k)];
                 self.yv[r][k] += s.pv[(r, k)];
                 self.vv[r][k] += s.vv[(r, k)];
@@ -228,10 +228,10 @@ impl Propagation {
         for r in 0..3 {
             for k in 0..3 {
                 // M Aθθᵀ is symmetric: its upper triangle, mirrored.
-                self.theta[r][k] = if r <= k { t[r][k] } else { t[k][r] };
-                self.theta[r][3 + k] = p[r][3 + k] + n[r][k] * c;
-                self.theta[r][6 + k] = p[r][6 + k] + n[r][k];
-                self.theta[r][9 + k] = p[r][9 + k];
+                self.theta[r][TT + k] = if r <= k { t[r][k] } else { t[k][r] };
+                self.theta[r][TY + k] = p[r][TY + k] + n[r][k] * c;
+                self.theta[r][TV + k] = p[r][TV + k] + n[r][k];
+                self.theta[r][TH + k] = p[r][TH + k];
             }
         }
     }
@@ -247,8 +247,8 @@ impl Propagation {
             for k in 0..3 {
                 // Wθᵀ = Σθθ Vᵀ.
                 let wt = w[k][r];
-                self.theta[r][3 + k] += wt * c;
-                self.theta[r][6 + k] += wt;
+                self.theta[r][TY + k] += wt * c;
+                self.theta[r][TV + k] += wt;
             }
         }
     }
@@ -261,17 +261,17 @@ impl Propagation {
         let g = |r: usize, k: usize| if r <= k { g[r][k] } else { g[k][r] };
         for r in 0..3 {
             for k in r..3 {
-                let yy = (w[r][3 + k] + w[k][3 + r]) * c + (g(r, k) * cc + self.yy[r][k]);
-                let vv = (w[r][6 + k] + w[k][6 + r]) + (g(r, k) + self.vv[r][k]);
+                let yy = (w[r][TY + k] + w[k][TY + r]) * c + (g(r, k) * cc + self.yy[r][k]);
+                let vv = (w[r][TV + k] + w[k][TV + r]) + (g(r, k) + self.vv[r][k]);
                 (self.yy[r][k], self.yy[k][r]) = (yy, yy);
                 (self.vv[r][k], self.vv[k][r]) = (vv, vv);
             }
         }
         for r in 0..3 {
             for k in 0..3 {
-                self.yv[r][k] += w[r][6 + k] * c + w[k][3 + r] + g(r, k) * c;
-                self.gyro_y[r][k] += w[r][9 + k] * c;
-                self.gyro_v[r][k] += w[r][9 + k];
+                self.yv[r][k] += w[r][TV + k] * c + w[k][TY + r] + g(r, k) * c;
+                self.gyro_y[r][k] += w[r][TH + k] * c;
+                self.gyro_v[r][k] += w[r][TH + k];
             }
         }
     }
@@ -284,7 +284,7 @@ impl Propagation {
         let cdt = inputs.c * dt;
         for r in 0..3 {
             for k in 0..3 {
-                self.theta[r][9 + k] -= inputs.c_theta[(r, k)];
+                self.theta[r][TH + k] -= inputs.c_theta[(r, k)];
                 self.acc_y[r][k] -= inputs.u[(r, k)] * cdt;
                 self.acc_v[r][k] -= inputs.u[(r, k)] * dt;
             }
@@ -314,7 +314,7 @@ impl Propagation {
         let (dt, c) = (inputs.dt, inputs.c);
         for r in 0..3 {
             for k in 0..3 {
-                self.theta[r][k] += q_tt[(r, k)];
+                self.theta[r][TT + k] += q_tt[(r, k)];
             }
         }
         // B Σa Bᵀ / dt with Q = U Σa Uᵀ: yy += c² dt Q, yv += c dt Q, vv += dt Q.
@@ -356,8 +356,8 @@ impl Propagation {
             let ql = symmetrized(&(l * params.gyro_covariance() * lt));
             for r in 0..3 {
                 for k in 0..3 {
-                    self.theta[r][3 + k] += qkl[(r, k)] * c;
-                    self.theta[r][6 + k] += qkl[(r, k)];
+                    self.theta[r][TY + k] += qkl[(r, k)] * c;
+                    self.theta[r][TV + k] += qkl[(r, k)];
                 }
             }
             self.add_position_velocity(&ql, c * c * dt, c * dt, dt);
@@ -731,7 +731,7 @@ mod tests {
         p.acc_v = rows(&acc.v);
         for r in 0..3 {
             for k in 0..3 {
-                p.theta[r][9 + k] = gyro.t[(r, k)];
+                p.theta[r][TH + k] = gyro.t[(r, k)];
             }
         }
         p.gyro_y = rows(&gyro.p);
