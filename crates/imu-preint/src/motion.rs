@@ -64,7 +64,7 @@ impl ImuMotion {
         let mut mean = Mean::zero(scheme);
         let mut delta_t_s = 0.0;
         for_each_piece(samples, start, end, |s, dt| {
-            let reading = body_readings(params, bias, &s.accel_m_s2, &s.gyro_rad_s);
+            let reading = body_readings::<false>(params, bias, &s.accel_m_s2, &s.gyro_rad_s);
             knots.push(Knot { t: s.t.max(start), mean, delta_t_s, reading });
             step_mean(&mut mean, &reading, dt);
             delta_t_s += dt;

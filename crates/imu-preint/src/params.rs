@@ -210,6 +210,14 @@ impl PreintegrationParams {
     pub fn error_mode(&self) -> ErrorMode {
         self.error_mode
     }
+    /// No sensor pose and every density isotropic: the common case, for which the per-sample
+    /// step is compiled without a branch on the configuration (`step::step_full`).
+    pub(crate) fn is_simple(&self) -> bool {
+        self.body_from_sensor.is_none()
+            && self.accel_isotropic.is_some()
+            && self.gyro_isotropic.is_some()
+            && self.integration_isotropic.is_some()
+    }
 }
 
 /// [`PreintegrationParams`] plus the bias random walk of the combined form (GTSAM's

@@ -152,7 +152,7 @@ impl MeanPreintegration {
         t: Option<Timestamp>,
     ) -> Result<(), PreintError> {
         self.check(acc, gyro, dt_s, t)?;
-        let body = body_readings(&self.params, &self.bias_hat, acc, gyro);
+        let body = body_readings::<false>(&self.params, &self.bias_hat, acc, gyro);
         step_mean(&mut self.mean, &body, dt_s);
         self.delta_t_s += dt_s;
         self.n_integrations += 1;
@@ -273,12 +273,33 @@ impl Core {
     /// propagated (see [`step_full`]); returns the sample's Jacobians.
     #[inline(always)]
     pub(crate) fn step(&mut self, acc: &Vector3<f64>, gyro: &Vector3<f64>, dt_s: f64) -> Jacobians {
-        let m = &mut self.mean;
-        let body = body_readings(&m.params, &m.bias_hat, acc, gyro);
-        let jacobians = step_full(&m.params, &mut m.mean, &body, dt_s, m.delta_t_s, &mut self.prop);
-        m.delta_t_s += dt_s;
-        m.n_integrations += 1;
+        let jacobians = if self.mean.params.is_simple() {
+            self.step_with::<true>(acc, gyro, dt_s)
+        } else {
+            self.step_general(acc, gyro, dt_s)
+        };
+        self.mean.delta_t_s += dt_s;
+        self.mean.n_integrations += 1;
         jacobians
+    }
+
+    /// [`Core::step`] for any configuration, out of line so that it leaves the code of the
+    /// common one alone.
+    #[inline(never)]
+    fn step_general(&mut self, acc: &Vector3<f64>, gyro: &Vector3<f64>, dt_s: f64) -> Jacobians {
+        self.step_with::<false>(acc, gyro, dt_s)
+    }
+
+    #[inline(always)]
+    fn step_with<const SIMPLE: bool>(
+        &mut self,
+        acc: &Vector3<f64>,
+        gyro: &Vector3<f64>,
+        dt_s: f64,
+    ) -> Jacobians {
+        let m = &mut self.mean;
+        let body = body_readings::<SIMPLE>(&m.params, &m.bias_hat, acc, gyro);
+        step_full::<SIMPLE>(&m.params, &mut m.mean, &body, dt_s, m.delta_t_s, &mut self.prop)
     }
 
     /// Checks one reading and its time step (see [`MeanPreintegration`]).
