@@ -37,7 +37,10 @@ pub(crate) fn check_finite_reading(
     acc: &nalgebra::Vector3<f64>,
     gyro: &nalgebra::Vector3<f64>,
 ) -> Result<(), PreintError> {
-    if acc.iter().chain(gyro.iter()).all(|v| v.is_finite()) {
+    // 0·x is ±0 for a finite x and NaN otherwise: one comparison for all six (IEEE arithmetic,
+    // which the compiler may not fold).
+    let zero = acc * 0.0 + gyro * 0.0;
+    if zero.x + zero.y + zero.z == 0.0 {
         Ok(())
     } else {
         Err(PreintError::NonFiniteSample {

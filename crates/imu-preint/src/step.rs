@@ -551,8 +551,9 @@ fn rotate(phi: &Vector3<f64>, a: f64, b: f64, x: &Vector3<f64>) -> Vector3<f64> 
 /// compiled without the sensor pose, the lever arm and the general noise (measured: 4 % of the
 /// tangent scheme's time, 8 % of the manifold scheme's).
 ///
-/// The transition is applied as soon as `V` and `Aθθ` are known, before `B`, `C` and the noise
-/// are formed: the panel kernels are calls, and everything live across them is spilled.
+/// The transition is applied after every Jacobian block is formed: the panel kernels' wide loads
+/// of the panel wait for the previous sample's narrow stores to it to leave the store buffer, so
+/// they want as many instructions as possible in between (measured: up to 7 %).
 #[inline(always)]
 pub(crate) fn step_full<const SIMPLE: bool>(
     params: &PreintegrationParams,
@@ -576,7 +577,6 @@ pub(crate) fn step_full<const SIMPLE: bool>(
             att[(0, 0)] += 1.0;
             att[(1, 1)] += 1.0;
             att[(2, 2)] += 1.0;
-            prop.transition(&v_block, &att, c);
             let jr_inv = right_jacobian_inverse_with(theta, t2, k.d);
             let c_theta = times_sensor_rotation::<SIMPLE>(params, &jr_inv) * dt;
             let q_tt = match isotropic::<SIMPLE>(params.gyro_isotropic) {
@@ -596,6 +596,7 @@ pub(crate) fn step_full<const SIMPLE: bool>(
                 dt,
                 c,
             };
+            prop.transition(&v_block, &att, c);
             prop.subtract_inputs(&inputs);
             prop.add_noise::<SIMPLE>(params, &inputs, &q_tt, None);
             let w_tangent = jr_inv * body.omega;
@@ -634,8 +635,7 @@ pub(crate) fn step_full<const SIMPLE: bool>(
                 dt,
                 c,
             };
-            // Late: the panel kernel's wide loads wait for the previous sample's narrow stores to
-            // the panel, so they need that many instructions in between (measured: 86 -> 80 ns).
+            // Last, as in the tangent scheme (see above).
             prop.skew_transition(&u, c);
             prop.subtract_inputs(&inputs);
             // GTSAM adds Σ_int dt to the position block in the frame of the latest sample; in
