@@ -11,7 +11,7 @@ use nalgebra::{Matrix3, SMatrix, Vector3};
 use slam_core::{ImuBias, ImuSample, NavState, Preintegrator, Timestamp};
 
 use crate::error::PreintError;
-use crate::interval::{for_each_piece, for_each_row};
+use crate::interval::Integrate;
 use crate::params::{CombinedParams, PreintegrationParams};
 use crate::preintegrated::{BiasJacobians, Core, Delta, conjugate_block_diagonal};
 use crate::step::{Blocks3, Scheme, SymBlocks9};
@@ -68,33 +68,6 @@ impl PreintegratedCombinedImu {
         self.bias_cov = SMatrix::zeros();
     }
 
-    fn integrate_at(
-        &mut self,
-        acc: &Vector3<f64>,
-        gyro: &Vector3<f64>,
-        dt_s: f64,
-        t: Option<Timestamp>,
-    ) -> Result<(), PreintError> {
-        self.core.check(acc, gyro, dt_s, t)?;
-        // Z = A X, X' = Z + G Sb, TL = A S Aᵀ + noise + X' Gᵀ + G Zᵀ.
-        let jacobians = self.core.step(acc, gyro, dt_s);
-        let inputs = &jacobians.inputs;
-        let g = join96(&inputs.b(), &inputs.c());
-        let z = join96(&jacobians.apply(&self.cross[0]), &jacobians.apply(&self.cross[1]));
-        let cross = z + g * self.bias_cov;
-        let coupling = cross * g.transpose() + g * z.transpose();
-        let coupling = SymBlocks9::from_matrix(&((coupling + coupling.transpose()) * 0.5));
-        self.core.prop.add_to_covariance(&coupling);
-        self.cross = [rows(&cross, 0), rows(&cross, 3)];
-        let mut bias_cov = self.bias_cov;
-        let ba = bias_cov.fixed_view::<3, 3>(0, 0) + self.bias_acc_covariance * dt_s;
-        let bg = bias_cov.fixed_view::<3, 3>(3, 3) + self.bias_gyro_covariance * dt_s;
-        bias_cov.fixed_view_mut::<3, 3>(0, 0).copy_from(&ba);
-        bias_cov.fixed_view_mut::<3, 3>(3, 3).copy_from(&bg);
-        self.bias_cov = bias_cov;
-        Ok(())
-    }
-
     /// Integrates one reading held over `dt_s` seconds.
     pub fn integrate_measurement(
         &mut self,
@@ -102,14 +75,12 @@ impl PreintegratedCombinedImu {
         gyro: &Vector3<f64>,
         dt_s: f64,
     ) -> Result<(), PreintError> {
-        self.integrate_at(acc, gyro, dt_s, None)
+        self.integrate_reading(acc, gyro, dt_s, None)
     }
 
     /// Integrates every sample but the last over `t[k+1] − t[k]`.
     pub fn integrate_samples(&mut self, samples: &[ImuSample]) -> Result<(), PreintError> {
-        for_each_row(samples, |s, dt| {
-            self.integrate_at(&s.accel_m_s2, &s.gyro_rad_s, dt, Some(s.t))
-        })
+        self.integrate_rows(samples)
     }
 
     /// Integrates `[start, end]`, splitting the samples that straddle its ends.
@@ -119,9 +90,7 @@ impl PreintegratedCombinedImu {
         start: Timestamp,
         end: Timestamp,
     ) -> Result<(), PreintError> {
-        for_each_piece(samples, start, end, |s, dt| {
-            self.integrate_at(&s.accel_m_s2, &s.gyro_rad_s, dt, Some(s.t))
-        })
+        self.integrate_pieces(samples, start, end)
     }
 
     /// The 15×15 covariance in the scheme's chart (position rows, not shifted).
@@ -200,6 +169,35 @@ impl PreintegratedCombinedImu {
     }
 }
 
+impl Integrate for PreintegratedCombinedImu {
+    fn integrate_reading(
+        &mut self,
+        acc: &Vector3<f64>,
+        gyro: &Vector3<f64>,
+        dt_s: f64,
+        t: Option<Timestamp>,
+    ) -> Result<(), PreintError> {
+        self.core.check(acc, gyro, dt_s, t)?;
+        // Z = A X, X' = Z + G Sb, TL = A S Aᵀ + noise + X' Gᵀ + G Zᵀ.
+        let jacobians = self.core.step(acc, gyro, dt_s);
+        let inputs = &jacobians.inputs;
+        let g = join96(&inputs.b(), &inputs.c());
+        let z = join96(&jacobians.apply(&self.cross[0]), &jacobians.apply(&self.cross[1]));
+        let cross = z + g * self.bias_cov;
+        let coupling = cross * g.transpose() + g * z.transpose();
+        let coupling = SymBlocks9::from_matrix(&((coupling + coupling.transpose()) * 0.5));
+        self.core.prop.add_to_covariance(&coupling);
+        self.cross = [rows(&cross, 0), rows(&cross, 3)];
+        let mut bias_cov = self.bias_cov;
+        let ba = bias_cov.fixed_view::<3, 3>(0, 0) + self.bias_acc_covariance * dt_s;
+        let bg = bias_cov.fixed_view::<3, 3>(3, 3) + self.bias_gyro_covariance * dt_s;
+        bias_cov.fixed_view_mut::<3, 3>(0, 0).copy_from(&ba);
+        bias_cov.fixed_view_mut::<3, 3>(3, 3).copy_from(&bg);
+        self.bias_cov = bias_cov;
+        Ok(())
+    }
+}
+
 /// slam-core's pre-integration stage, as for [`crate::PreintegratedImu`].
 impl Preintegrator for PreintegratedCombinedImu {
     type Error = PreintError;
@@ -207,7 +205,7 @@ impl Preintegrator for PreintegratedCombinedImu {
         PreintegratedCombinedImu::reset(self, bias);
     }
     fn integrate(&mut self, sample: &ImuSample, dt_s: f64) -> Result<(), PreintError> {
-        self.integrate_at(&sample.accel_m_s2, &sample.gyro_rad_s, dt_s, Some(sample.t))
+        self.integrate_sample(sample, dt_s)
     }
     fn delta_t_s(&self) -> f64 {
         self.core.mean.delta_t_s()

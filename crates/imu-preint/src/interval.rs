@@ -52,6 +52,41 @@ pub(crate) fn check_finite_reading(
     }
 }
 
+/// A pre-integration fed one reading at a time ([`crate::MeanPreintegration`],
+/// [`crate::PreintegratedImu`], [`crate::PreintegratedCombinedImu`]); the walks over a stream of
+/// samples are written once, here.
+pub(crate) trait Integrate {
+    /// Integrates one reading (specific force `acc`, angular rate `gyro`, sensor frame) held over
+    /// `dt_s`; `t`, when known, names it in errors.
+    fn integrate_reading(
+        &mut self,
+        acc: &nalgebra::Vector3<f64>,
+        gyro: &nalgebra::Vector3<f64>,
+        dt_s: f64,
+        t: Option<Timestamp>,
+    ) -> Result<(), PreintError>;
+
+    /// The reading of `sample` over `dt_s`.
+    fn integrate_sample(&mut self, sample: &ImuSample, dt_s: f64) -> Result<(), PreintError> {
+        self.integrate_reading(&sample.accel_m_s2, &sample.gyro_rad_s, dt_s, Some(sample.t))
+    }
+
+    /// Every sample but the last over `t[k+1] − t[k]` ([`for_each_row`]).
+    fn integrate_rows(&mut self, samples: &[ImuSample]) -> Result<(), PreintError> {
+        for_each_row(samples, |s, dt| self.integrate_sample(s, dt))
+    }
+
+    /// The pieces of `[start, end]` ([`for_each_piece`]).
+    fn integrate_pieces(
+        &mut self,
+        samples: &[ImuSample],
+        start: Timestamp,
+        end: Timestamp,
+    ) -> Result<(), PreintError> {
+        for_each_piece(samples, start, end, |s, dt| self.integrate_sample(s, dt))
+    }
+}
+
 /// Calls `f(sample, dt_s)` for every sample but the last, over `t[k+1] − t[k]` (the last only
 /// closes the interval): `N` samples give `N − 1` integrations spanning `t[N−1] − t[0]`.
 pub(crate) fn for_each_row(

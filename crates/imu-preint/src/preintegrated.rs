@@ -6,7 +6,7 @@ use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 use slam_core::{ImuBias, ImuSample, LieGroup, NavState, Preintegrator, So3, Timestamp};
 
 use crate::error::PreintError;
-use crate::interval::{check_finite_reading, for_each_piece, for_each_row};
+use crate::interval::{Integrate, check_finite_reading};
 use crate::maths::{exp_jacobian_coefficients, exp_with, right_jacobian_with};
 use crate::params::PreintegrationParams;
 use crate::step::{
@@ -140,31 +140,13 @@ impl MeanPreintegration {
         gyro: &Vector3<f64>,
         dt_s: f64,
     ) -> Result<(), PreintError> {
-        self.integrate_at(acc, gyro, dt_s, None)
-    }
-
-    #[inline(always)]
-    fn integrate_at(
-        &mut self,
-        acc: &Vector3<f64>,
-        gyro: &Vector3<f64>,
-        dt_s: f64,
-        t: Option<Timestamp>,
-    ) -> Result<(), PreintError> {
-        self.check(acc, gyro, dt_s, t)?;
-        let body = body_readings::<false>(&self.params, &self.bias_hat, acc, gyro);
-        step_mean(&mut self.mean, &body, dt_s);
-        self.delta_t_s += dt_s;
-        self.n_integrations += 1;
-        Ok(())
+        self.integrate_reading(acc, gyro, dt_s, None)
     }
 
     /// Integrates every sample but the last over `t[k+1] − t[k]` (as
     /// [`PreintegratedImu::integrate_samples`]).
     pub fn integrate_samples(&mut self, samples: &[ImuSample]) -> Result<(), PreintError> {
-        for_each_row(samples, |s, dt| {
-            self.integrate_at(&s.accel_m_s2, &s.gyro_rad_s, dt, Some(s.t))
-        })
+        self.integrate_rows(samples)
     }
 
     /// Integrates `[start, end]`, splitting the samples that straddle its ends (as
@@ -175,9 +157,7 @@ impl MeanPreintegration {
         start: Timestamp,
         end: Timestamp,
     ) -> Result<(), PreintError> {
-        for_each_piece(samples, start, end, |s, dt| {
-            self.integrate_at(&s.accel_m_s2, &s.gyro_rad_s, dt, Some(s.t))
-        })
+        self.integrate_pieces(samples, start, end)
     }
 
     /// The deltas so far.
@@ -207,6 +187,24 @@ impl MeanPreintegration {
     /// The parameters.
     pub fn params(&self) -> &PreintegrationParams {
         &self.params
+    }
+}
+
+impl Integrate for MeanPreintegration {
+    #[inline(always)]
+    fn integrate_reading(
+        &mut self,
+        acc: &Vector3<f64>,
+        gyro: &Vector3<f64>,
+        dt_s: f64,
+        t: Option<Timestamp>,
+    ) -> Result<(), PreintError> {
+        self.check(acc, gyro, dt_s, t)?;
+        let body = body_readings::<false>(&self.params, &self.bias_hat, acc, gyro);
+        step_mean(&mut self.mean, &body, dt_s);
+        self.delta_t_s += dt_s;
+        self.n_integrations += 1;
+        Ok(())
     }
 }
 
@@ -476,19 +474,6 @@ impl PreintegratedImu {
         self.core.reset(bias_hat);
     }
 
-    #[inline(always)]
-    fn integrate_at(
-        &mut self,
-        acc: &Vector3<f64>,
-        gyro: &Vector3<f64>,
-        dt_s: f64,
-        t: Option<Timestamp>,
-    ) -> Result<(), PreintError> {
-        self.core.check(acc, gyro, dt_s, t)?;
-        self.core.step(acc, gyro, dt_s);
-        Ok(())
-    }
-
     /// Integrates one reading (specific force `acc` in m/s², angular rate `gyro` in rad/s, in
     /// the sensor frame) held over `dt_s` seconds (GTSAM's `integrateMeasurement`).
     pub fn integrate_measurement(
@@ -497,15 +482,13 @@ impl PreintegratedImu {
         gyro: &Vector3<f64>,
         dt_s: f64,
     ) -> Result<(), PreintError> {
-        self.integrate_at(acc, gyro, dt_s, None)
+        self.integrate_reading(acc, gyro, dt_s, None)
     }
 
     /// Integrates every sample but the last over `t[k+1] − t[k]` (the convention of
     /// `slam preint` and `imu_gtsam.py`). Errors name the offending sample's index.
     pub fn integrate_samples(&mut self, samples: &[ImuSample]) -> Result<(), PreintError> {
-        for_each_row(samples, |s, dt| {
-            self.integrate_at(&s.accel_m_s2, &s.gyro_rad_s, dt, Some(s.t))
-        })
+        self.integrate_rows(samples)
     }
 
     /// Integrates the interval `[start, end]` of `samples`, splitting the samples that straddle
@@ -517,9 +500,7 @@ impl PreintegratedImu {
         start: Timestamp,
         end: Timestamp,
     ) -> Result<(), PreintError> {
-        for_each_piece(samples, start, end, |s, dt| {
-            self.integrate_at(&s.accel_m_s2, &s.gyro_rad_s, dt, Some(s.t))
-        })
+        self.integrate_pieces(samples, start, end)
     }
 
     /// The deltas (integration bias).
@@ -604,6 +585,21 @@ impl PreintegratedImu {
     }
 }
 
+impl Integrate for PreintegratedImu {
+    #[inline(always)]
+    fn integrate_reading(
+        &mut self,
+        acc: &Vector3<f64>,
+        gyro: &Vector3<f64>,
+        dt_s: f64,
+        t: Option<Timestamp>,
+    ) -> Result<(), PreintError> {
+        self.core.check(acc, gyro, dt_s, t)?;
+        self.core.step(acc, gyro, dt_s);
+        Ok(())
+    }
+}
+
 /// slam-core's pre-integration stage. `integrate` reports a non-finite sample, a
 /// non-positive `dt` or a non-finite bias (set by `reset`) as [`PreintError`].
 impl Preintegrator for PreintegratedImu {
@@ -612,7 +608,7 @@ impl Preintegrator for PreintegratedImu {
         PreintegratedImu::reset(self, bias);
     }
     fn integrate(&mut self, sample: &ImuSample, dt_s: f64) -> Result<(), PreintError> {
-        self.integrate_at(&sample.accel_m_s2, &sample.gyro_rad_s, dt_s, Some(sample.t))
+        self.integrate_sample(sample, dt_s)
     }
     fn delta_t_s(&self) -> f64 {
         self.core.mean.delta_t_s
