@@ -6,6 +6,13 @@
 //! `F = [[A, B, C], [0, I₆]]` and
 //! `Σ ← F Σ Fᵀ + blkdiag(B Σ_a Bᵀ/dt + C Σ_g Cᵀ/dt + Σ_int dt (position), Σ_ba dt, Σ_bg dt)`
 //! (verified against the gtsam 4.3.0 wheel: the cross blocks carry `+B`, `+C`).
+//!
+//! With `G = [B C]`, `X` the cross-covariance with the biases and `S_b = blkdiag(S_a, S_g)`
+//! theirs (block diagonal: the random walks start at zero and are independent): the 9×9 block
+//! takes `A Σ Aᵀ` (the plain form's step) plus `X' Gᵀ + G Zᵀ`, with `Z = A X`,
+//! `X' = Z + G S_b`. The products go by 3×3 blocks: `B = (0, c dt U, dt U)` and, without a
+//! lever arm, `C = (Cθ, 0, 0)`, so twelve 3×3 products where the dense 9×6 algebra took the
+//! equivalent of forty.
 
 use nalgebra::{Matrix3, SMatrix, Vector3};
 use slam_core::{ImuBias, ImuSample, NavState, Preintegrator, Timestamp};
@@ -26,8 +33,8 @@ pub struct PreintegratedCombinedImu {
     /// Cross-covariance of the 9 pre-integration errors (shifted, the scheme's chart) with
     /// `b_a` and `b_g` (the 9×9 block is the core's).
     cross: [Blocks3; 2],
-    /// Covariance of `[b_a; b_g]`.
-    bias_cov: SMatrix<f64, 6, 6>,
+    /// Covariance of `b_a` and of `b_g` (they are uncorrelated).
+    bias_cov: [Matrix3<f64>; 2],
 }
 
 fn join96(b: &Blocks3, c: &Blocks3) -> SMatrix<f64, 9, 6> {
@@ -37,12 +44,9 @@ fn join96(b: &Blocks3, c: &Blocks3) -> SMatrix<f64, 9, 6> {
     m
 }
 
-fn rows(m: &SMatrix<f64, 9, 6>, c0: usize) -> Blocks3 {
-    Blocks3 {
-        t: m.fixed_view::<3, 3>(0, c0).into_owned(),
-        p: m.fixed_view::<3, 3>(3, c0).into_owned(),
-        v: m.fixed_view::<3, 3>(6, c0).into_owned(),
-    }
+/// `a bᵀ`.
+fn times_transpose(a: &Matrix3<f64>, b: &Matrix3<f64>) -> Matrix3<f64> {
+    a * b.transpose()
 }
 
 impl PreintegratedCombinedImu {
@@ -57,7 +61,7 @@ impl PreintegratedCombinedImu {
             bias_acc_covariance: *params.bias_acc_covariance(),
             bias_gyro_covariance: *params.bias_gyro_covariance(),
             cross: [Blocks3::zeros(); 2],
-            bias_cov: SMatrix::zeros(),
+            bias_cov: [Matrix3::zeros(); 2],
         })
     }
 
@@ -65,7 +69,7 @@ impl PreintegratedCombinedImu {
     pub fn reset(&mut self, bias_hat: &ImuBias) {
         self.core.reset(bias_hat);
         self.cross = [Blocks3::zeros(); 2];
-        self.bias_cov = SMatrix::zeros();
+        self.bias_cov = [Matrix3::zeros(); 2];
     }
 
     /// Integrates one reading held over `dt_s` seconds.
@@ -101,7 +105,15 @@ impl PreintegratedCombinedImu {
         m.fixed_view_mut::<9, 9>(0, 0).copy_from(&self.core.position_covariance());
         m.fixed_view_mut::<9, 6>(0, 9).copy_from(&cross);
         m.fixed_view_mut::<6, 9>(9, 0).copy_from(&cross.transpose());
-        m.fixed_view_mut::<6, 6>(9, 9).copy_from(&self.bias_cov);
+        m.fixed_view_mut::<6, 6>(9, 9).copy_from(&self.bias_covariance());
+        m
+    }
+
+    /// The covariance of `[b_a; b_g]`.
+    fn bias_covariance(&self) -> SMatrix<f64, 6, 6> {
+        let mut m = SMatrix::<f64, 6, 6>::zeros();
+        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&self.bias_cov[0]);
+        m.fixed_view_mut::<3, 3>(3, 3).copy_from(&self.bias_cov[1]);
         m
     }
 
@@ -117,7 +129,7 @@ impl PreintegratedCombinedImu {
         }
         out.fixed_view_mut::<9, 6>(0, 9).copy_from(&cross);
         out.fixed_view_mut::<6, 9>(9, 0).copy_from(&cross.transpose());
-        out.fixed_view_mut::<6, 6>(9, 9).copy_from(&self.bias_cov);
+        out.fixed_view_mut::<6, 6>(9, 9).copy_from(&self.bias_covariance());
         out
     }
 
@@ -178,22 +190,66 @@ impl Integrate for PreintegratedCombinedImu {
         t: Option<Timestamp>,
     ) -> Result<(), PreintError> {
         self.core.check(acc, gyro, dt_s, t)?;
-        // Z = A X, X' = Z + G Sb, TL = A S Aᵀ + noise + X' Gᵀ + G Zᵀ.
         let jacobians = self.core.step(acc, gyro, dt_s);
         let inputs = &jacobians.inputs;
-        let g = join96(&inputs.b(), &inputs.c());
-        let z = join96(&jacobians.apply(&self.cross[0]), &jacobians.apply(&self.cross[1]));
-        let cross = z + g * self.bias_cov;
-        let coupling = cross * g.transpose() + g * z.transpose();
-        let coupling = SymBlocks9::from_matrix(&((coupling + coupling.transpose()) * 0.5));
+        let (dt, cdt) = (inputs.dt, inputs.c * inputs.dt);
+        let [s_a, s_g] = &self.bias_cov;
+        // Z = A X; X' = Z + G S_b, with G S_b = (B S_a, C S_g).
+        let z = [jacobians.apply(&self.cross[0]), jacobians.apply(&self.cross[1])];
+        let u_sa = inputs.u * s_a;
+        let xa = Blocks3 { t: z[0].t, p: z[0].p + u_sa * cdt, v: z[0].v + u_sa * dt };
+        let mut xg = Blocks3 { t: z[1].t + inputs.c_theta * s_g, ..z[1] };
+        if let Some(l) = &inputs.lever {
+            let l_sg = l * s_g;
+            xg.p += l_sg * cdt;
+            xg.v += l_sg * dt;
+        }
+        // M = X' Gᵀ + G Zᵀ by 3×3 blocks (rows θ, y, v): with B_i = β_i U, β = (0, c dt, dt),
+        // C_i = (Cθ, c dt L, dt L), M_ij = β_j X'a_i Uᵀ + X'g_i C_jᵀ + β_i U Za_jᵀ + C_i Zg_jᵀ.
+        let beta = [0.0, cdt, dt];
+        let (xa, xg) = ([xa.t, xa.p, xa.v], [xg.t, xg.p, xg.v]);
+        let (za, zg) = ([z[0].t, z[0].p, z[0].v], [z[1].t, z[1].p, z[1].v]);
+        let p: [Matrix3<f64>; 3] = std::array::from_fn(|i| times_transpose(&xa[i], &inputs.u));
+        let r: [Matrix3<f64>; 3] = std::array::from_fn(|j| times_transpose(&inputs.u, &za[j]));
+        let q: [Matrix3<f64>; 3] =
+            std::array::from_fn(|i| times_transpose(&xg[i], &inputs.c_theta));
+        let t: [Matrix3<f64>; 3] =
+            std::array::from_fn(|j| times_transpose(&inputs.c_theta, &zg[j]));
+        let lever = inputs.lever.map(|l| {
+            let ql: [Matrix3<f64>; 3] = std::array::from_fn(|i| times_transpose(&xg[i], &l));
+            let tl: [Matrix3<f64>; 3] = std::array::from_fn(|j| times_transpose(&l, &zg[j]));
+            (ql, tl)
+        });
+        let m: [[Matrix3<f64>; 3]; 3] = std::array::from_fn(|i| {
+            std::array::from_fn(|j| {
+                let mut m = p[i] * beta[j] + r[j] * beta[i];
+                if j == 0 {
+                    m += q[i];
+                }
+                if i == 0 {
+                    m += t[j];
+                }
+                if let Some((ql, tl)) = &lever {
+                    m += ql[i] * beta[j] + tl[j] * beta[i];
+                }
+                m
+            })
+        });
+        // The symmetric part, (M + Mᵀ)/2.
+        let s = |i: usize, j: usize| (m[i][j] + m[j][i].transpose()) * 0.5;
+        let coupling = SymBlocks9 {
+            tt: s(0, 0),
+            tp: s(0, 1),
+            tv: s(0, 2),
+            pp: s(1, 1),
+            pv: s(1, 2),
+            vv: s(2, 2),
+        };
         self.core.prop.add_to_covariance(&coupling);
-        self.cross = [rows(&cross, 0), rows(&cross, 3)];
-        let mut bias_cov = self.bias_cov;
-        let ba = bias_cov.fixed_view::<3, 3>(0, 0) + self.bias_acc_covariance * dt_s;
-        let bg = bias_cov.fixed_view::<3, 3>(3, 3) + self.bias_gyro_covariance * dt_s;
-        bias_cov.fixed_view_mut::<3, 3>(0, 0).copy_from(&ba);
-        bias_cov.fixed_view_mut::<3, 3>(3, 3).copy_from(&bg);
-        self.bias_cov = bias_cov;
+        self.cross =
+            [Blocks3 { t: xa[0], p: xa[1], v: xa[2] }, Blocks3 { t: xg[0], p: xg[1], v: xg[2] }];
+        self.bias_cov[0] += self.bias_acc_covariance * dt_s;
+        self.bias_cov[1] += self.bias_gyro_covariance * dt_s;
         Ok(())
     }
 }

@@ -124,6 +124,7 @@ impl SymBlocks9 {
         }
         m
     }
+    #[cfg(test)]
     pub(crate) fn from_matrix(m: &nalgebra::SMatrix<f64, 9, 9>) -> Self {
         let b = |r, c| m.fixed_view::<3, 3>(r, c).into_owned();
         Self { tt: b(0, 0), tp: b(0, 3), tv: b(0, 6), pp: b(3, 3), pv: b(3, 6), vv: b(6, 6) }
@@ -390,11 +391,13 @@ pub(crate) struct InputJacobians {
 
 impl InputJacobians {
     /// `B` (∂ state / ∂ accelerometer reading), rows θ, y, v.
+    #[cfg(test)]
     pub(crate) fn b(&self) -> Blocks3 {
         let dt = self.dt;
         Blocks3 { t: Matrix3::zeros(), p: self.u * (self.c * dt), v: self.u * dt }
     }
     /// `C` (∂ state / ∂ gyroscope reading), rows θ, y, v.
+    #[cfg(test)]
     pub(crate) fn c(&self) -> Blocks3 {
         let dt = self.dt;
         match &self.lever {
