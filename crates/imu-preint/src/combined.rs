@@ -12,7 +12,7 @@
 //! takes `A Σ Aᵀ` (the plain form's step) plus `X' Gᵀ + G Zᵀ`, with `Z = A X`,
 //! `X' = Z + G S_b`. The products go by 3×3 blocks: `B = (0, c dt U, dt U)` and, without a
 //! lever arm, `C = (Cθ, 0, 0)`, so twelve 3×3 products where the dense 9×6 algebra took the
-//! equivalent of forty.
+//! equivalent of forty-eight.
 
 use nalgebra::{Matrix3, SMatrix, Vector3};
 use slam_core::{ImuBias, ImuSample, NavState, Preintegrator, Timestamp};

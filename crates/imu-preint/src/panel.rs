@@ -80,21 +80,34 @@ fn block_times_transpose(p: &Panel, b: &Matrix3<f64>, out: &mut Rows3) {
     }
 }
 
-/// `Wθ Vᵀ` for `w = V · panel` (`= V Σθθ Vᵀ` when the first block of the panel is `Σθθ`).
+/// The upper triangle of `Wθ Vᵀ` for `w = V · panel` (`= V Σθθ Vᵀ`, symmetric, when the first
+/// block of the panel is `Σθθ`).
 #[inline(never)]
 pub(crate) fn sandwich(w: &Panel, v: &Matrix3<f64>) -> Rows3 {
     let mut out = ZERO_ROWS3;
-    block_times_transpose(w, v, &mut out);
+    block_times_transpose_upper(w, v, &mut out);
     out
 }
 
-/// `(Wθ Vᵀ, Mθ Vᵀ, Mθ Aᵀ)` for `w = V · panel`, `m = A · panel`.
+/// `out = (first 3×3 block of p) · bᵀ` for a product known to be symmetric: its upper
+/// triangle only (the lower one is left as it is).
+#[inline(always)]
+fn block_times_transpose_upper(p: &Panel, b: &Matrix3<f64>, out: &mut Rows3) {
+    for r in 0..3 {
+        for k in r..3 {
+            out[r][k] = p[r][0] * b[(k, 0)] + p[r][1] * b[(k, 1)] + p[r][2] * b[(k, 2)];
+        }
+    }
+}
+
+/// `(Wθ Vᵀ, Mθ Vᵀ, Mθ Aᵀ)` for `w = V · panel`, `m = A · panel`; of the symmetric first and last
+/// (when the first block of the panel is the symmetric `Σθθ`) only the upper triangles.
 #[inline(never)]
 pub(crate) fn sandwiches(w: &Panel, m: &Panel, v: &Matrix3<f64>, a: &Matrix3<f64>) -> [Rows3; 3] {
     let mut out = [ZERO_ROWS3; 3];
-    block_times_transpose(w, v, &mut out[0]);
+    block_times_transpose_upper(w, v, &mut out[0]);
     block_times_transpose(m, v, &mut out[1]);
-    block_times_transpose(m, a, &mut out[2]);
+    block_times_transpose_upper(m, a, &mut out[2]);
     out
 }
 
@@ -138,8 +151,9 @@ mod tests {
         }
         let [g, n, t] = sandwiches(&out[0], &out[1], &v, &a);
         assert_eq!(sandwich(&out[0], &v), g);
-        assert!((matrix(&g) - v * blocks[0] * v.transpose()).amax() < 1e-14);
+        let upper = |m: Matrix3<f64>| m.upper_triangle();
+        assert!((upper(matrix(&g)) - upper(v * blocks[0] * v.transpose())).amax() < 1e-14);
         assert!((matrix(&n) - a * blocks[0] * v.transpose()).amax() < 1e-14);
-        assert!((matrix(&t) - a * blocks[0] * a.transpose()).amax() < 1e-14);
+        assert!((upper(matrix(&t)) - upper(a * blocks[0] * a.transpose())).amax() < 1e-14);
     }
 }
