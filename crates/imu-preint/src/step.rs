@@ -270,7 +270,7 @@ impl Propagation {
         }
         for r in 0..3 {
             for k in 0..3 {
-                self.yv[r][k] += w[r][TV + k] * c + w[k][TY + r] + g(r, k) * c;
+                self.yv[r][k] += (w[r][TV + k] + g(r, k)) * c + w[k][TY + r];
                 self.gyro_y[r][k] += w[r][TH + k] * c;
                 self.gyro_v[r][k] += w[r][TH + k];
             }
