@@ -20,9 +20,8 @@
 //!   `Aθθ = ΔR_k,k+1ᵀ`, `V = −ΔR_ik a^ dt`, `Cθ = J_r(ω dt) bRs dt`) is the same covariance with
 //!   the rotation rows multiplied by `ΔR_ikᵀ`, and GTSAM's `ManifoldPreintegration` keeps it
 //!   with every error in the frame of the latest sample (all rows by `ΔR_ikᵀ`);
-//!   `preintegrated.rs` converts on read. In the first frame the rotation rows need no product
-//!   (`Propagated::rotate` without `Aθθ`): of the covariance step's eight 3×3 products (two of them
-//!   half) four remain, and the bias Jacobians lose one of their two.
+//!   `preintegrated.rs` converts on read. In the first frame `Aθθ` is the identity and `V` a
+//!   cross product ([`Propagation::skew_transition`]): the rotation rows need no product.
 //!
 //! `L = R · ∂a/∂ω̃` is the lever-arm coupling (zero without a lever arm), `bRs` the sensor's
 //! rotation in the body frame (identity without a sensor pose).
@@ -32,6 +31,11 @@
 //! on read (`p = y + Δt v`). There the `dt·I` coupling of position to velocity disappears:
 //! `y ← y + c V θ` with `c = −(Δt + dt/2)`, and `B`, `C` have `c·dt·U`, `c·dt·L` in the
 //! `y` rows. The block products are the same; a fifth of the additions go.
+//!
+//! **The θ rows.** `A = P L`, `P = blkdiag(Aθθ, I, I)`, `L = I + N` with `N` the `cV`, `V` blocks,
+//! reaches the θ rows of the covariance and of `∂/∂b_g` only through `V` and `Aθθ`; those rows
+//! are kept as one row-major panel and multiplied by the kernels of module `panel`
+//! ([`Propagation`]).
 
 use nalgebra::{Matrix3, Vector3};
 use slam_core::ImuBias;
