@@ -336,44 +336,39 @@ fn refine(
     rotations: &[DMatrix<f64>],
     options: &OptimizerOptions,
 ) -> Result<(Vec<DMatrix<f64>>, usize), SeSyncError> {
-    let d = problem.dimension();
-    let translations = q.translations(rotations);
-    let mut graph = FactorGraph::new();
+    match problem.dimension() {
+        2 => refine_as::<Se2>(problem, q, rotations, options),
+        3 => refine_as::<Se3>(problem, q, rotations, options),
+        d => Err(SeSyncError::InvalidProblem(format!("dimension {d} is not 2 or 3"))),
+    }
+}
+
+/// [`refine`] with poses of type `G`.
+fn refine_as<G: ChordalPose>(
+    problem: &SeSyncProblem,
+    q: &ReducedQ,
+    blocks: &[DMatrix<f64>],
+    options: &OptimizerOptions,
+) -> Result<(Vec<DMatrix<f64>>, usize), SeSyncError> {
+    let key = |p: usize| Key::<G>::new(b'x', p as u32);
+    let invalid = |e: &dyn std::fmt::Display| SeSyncError::InvalidProblem(e.to_string());
+    let translations = q.translations(blocks);
     let mut values = Values::new();
-    let key2 = |p: usize| Key::<Se2>::new(b'x', p as u32);
-    let key3 = |p: usize| Key::<Se3>::new(b'x', p as u32);
-    for (p, (r, t)) in rotations.iter().zip(&translations).enumerate() {
-        let ok = if d == 2 {
-            values.insert(key2(p), Se2::new(t[0], t[1], r[(1, 0)].atan2(r[(0, 0)])))
-        } else {
-            let m = Matrix3::from_iterator(r.iter().copied());
-            let so3 = So3::from_matrix_orthonormalized(&m)
-                .map_err(|e| SeSyncError::InvalidProblem(format!("pose {p}: {e}")))?;
-            values.insert(key3(p), Se3::new(so3, Vector3::new(t[0], t[1], t[2])))
-        };
-        ok.map_err(|e| SeSyncError::InvalidProblem(e.to_string()))?;
+    for (p, (y, t)) in blocks.iter().zip(&translations).enumerate() {
+        values.insert(key(p), G::from_blocks(y, t)?).map_err(|e| invalid(&e))?;
     }
-    for e in problem.edges() {
-        let added = if d == 2 {
-            SeSyncFactor::new(key2(e.i), key2(e.j), e.clone()).map(|f| graph.add(f))
-        } else {
-            SeSyncFactor::new(key3(e.i), key3(e.j), e.clone()).map(|f| graph.add(f))
-        };
-        added.map_err(|e| SeSyncError::InvalidProblem(e.to_string()))?;
+    let mut graph = FactorGraph::new();
+    for (k, e) in problem.edges().iter().enumerate() {
+        let factor = SeSyncFactor::new(key(e.i), key(e.j), e.clone()).map_err(|e| match e {
+            SeSyncError::InvalidEdge { why, .. } => SeSyncError::InvalidEdge { edge: k, why },
+            other => other,
+        })?;
+        graph.add(factor);
     }
-    let fixed = if d == 2 { key2(0).id() } else { key3(0).id() };
-    let report = Optimizer::new(options.clone()).with_fixed([fixed]).run(&graph, &mut values)?;
-    let mut out = Vec::with_capacity(rotations.len());
-    for p in 0..rotations.len() {
-        let r = if d == 2 {
-            let m = values.get(key2(p)).map_err(|e| SeSyncError::InvalidProblem(e.to_string()))?;
-            let r = m.rotation().matrix();
-            DMatrix::from_iterator(2, 2, r.iter().copied())
-        } else {
-            let m = values.get(key3(p)).map_err(|e| SeSyncError::InvalidProblem(e.to_string()))?;
-            DMatrix::from_iterator(3, 3, m.rotation().matrix().iter().copied())
-        };
-        out.push(r);
-    }
+    let report =
+        Optimizer::new(options.clone()).with_fixed([key(0).id()]).run(&graph, &mut values)?;
+    let out = (0..blocks.len())
+        .map(|p| values.get(key(p)).map(|x| x.rotation_block()).map_err(|e| invalid(&e)))
+        .collect::<Result<Vec<_>, _>>()?;
     Ok((out, report.iterations))
 }
