@@ -8,12 +8,12 @@ use clarabel::solver::{
 };
 use nalgebra::{DMatrix, DVector, Vector3, Vector6};
 use pgo_core::sesync::{
-    SeSyncEdge, SeSyncFactor, SeSyncOptions, SeSyncProblem, certify, dense_data_matrix,
+    LiftedPose, SeSyncEdge, SeSyncFactor, SeSyncOptions, SeSyncProblem, certify, dense_data_matrix,
     rotation_objective, solve,
 };
 use proptest::prelude::*;
 use rand::Rng;
-use slam_core::graph::{Key, Values};
+use slam_core::graph::{Factor, Key, Values, Variable};
 use slam_core::{LieGroup, Se2, Se3, So3};
 use slam_testkit::strategies as st;
 use slam_testkit::{check_factor_jacobians, rng};
@@ -286,4 +286,87 @@ fn clarabel_sdp_optimum_equals_the_certified_cost() {
     } else {
         eprintln!("skipped tinyGrid3D: no {}", tiny.display());
     }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Lifted poses (St(d, r) × ℝʳ) for the Riemannian staircase.
+
+/// Random `r × d` matrix with orthonormal columns.
+fn random_stiefel(r: usize, d: usize, g: &mut impl Rng) -> DMatrix<f64> {
+    let m = DMatrix::from_fn(r, d, |_, _| g.random_range(-1.0..1.0));
+    let svd = m.svd(true, true);
+    svd.u.unwrap() * svd.v_t.unwrap()
+}
+
+fn random_lifted<const D: usize, const R: usize>(g: &mut impl Rng) -> LiftedPose<D, R> {
+    let t = DVector::from_fn(R, |_, _| g.random_range(-3.0..3.0));
+    LiftedPose::<D, R>::new(&random_stiefel(R, D, g), &t).unwrap()
+}
+
+/// (b): the Jacobians of the lifted chordal term against central differences of the Cayley
+/// retraction, the retraction staying on `O(R)`, and `local` inverting it.
+fn check_lifted<const D: usize, const R: usize>(seed: u64) {
+    let mut g = rng(seed);
+    let (ki, kj) = (Key::<LiftedPose<D, R>>::new(b'y', 0), Key::<LiftedPose<D, R>>::new(b'y', 1));
+    for _ in 0..8 {
+        let (a, b) = (random_lifted::<D, R>(&mut g), random_lifted::<D, R>(&mut g));
+        let edge = if D == 2 {
+            let z = Se2::exp(&nalgebra::Vector3::from_fn(|_, _| g.random_range(-2.0..2.0)));
+            edge2(0, 1, &z, 2.5, 0.7)
+        } else {
+            let z = Se3::exp(&Vector6::from_fn(|_, _| g.random_range(-2.0..2.0)));
+            edge3(0, 1, &z, 2.5, 0.7)
+        };
+        let mut v = Values::new();
+        v.insert(ki, a.clone()).unwrap();
+        v.insert(kj, b).unwrap();
+        let f = SeSyncFactor::new(ki, kj, edge).unwrap();
+        assert_eq!(f.residual_dim(), R * D + R);
+        check_factor_jacobians(&f, &v, 1e-6, 1e-6).unwrap_or_else(|e| panic!("D {D} R {R}: {e}"));
+
+        let delta: Vec<f64> =
+            (0..<LiftedPose<D, R> as Variable>::DIM).map(|_| g.random_range(-0.5..0.5)).collect();
+        let moved = a.retract_slice(&delta);
+        let u = moved.frame();
+        let orth = (u.transpose() * u - nalgebra::SMatrix::<f64, R, R>::identity()).norm();
+        assert!(orth < 1e-12, "D {D} R {R}: ‖UᵀU − I‖ = {orth}");
+        let mut back = vec![0.0; delta.len()];
+        a.local_slice(&moved, &mut back);
+        let err = delta.iter().zip(&back).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+        assert!(err < 1e-10, "D {D} R {R}: local(retract(δ)) − δ = {err}");
+        assert_eq!(a.retract_slice(&vec![0.0; delta.len()]), a);
+    }
+}
+
+#[test]
+fn lifted_factor_jacobians_and_retraction() {
+    check_lifted::<2, 3>(11);
+    check_lifted::<2, 5>(12);
+    check_lifted::<3, 4>(13);
+    check_lifted::<3, 6>(14);
+    // Rank d: the Cayley chart on SO(d) × ℝᵈ, the same residual as SE(d).
+    check_lifted::<2, 2>(15);
+    check_lifted::<3, 3>(16);
+}
+
+/// A pose lifted as `([R; 0], [t; 0])` has the SE(d) residual padded with zeros, so the
+/// lifted objective extends F.
+#[test]
+fn lifted_objective_extends_the_rank_d_objective() {
+    let (p, _) = graph3(12, 0.3, 21);
+    let s = solve(&p, &SeSyncOptions::default()).unwrap();
+    let key = |i: usize| Key::<LiftedPose<3, 5>>::new(b'y', i as u32);
+    let mut v = Values::new();
+    for (i, (r, t)) in s.rotations.iter().zip(&s.translations).enumerate() {
+        let y = r.clone().resize_vertically(5, 0.0);
+        let t = t.clone().resize_vertically(5, 0.0);
+        v.insert(key(i), LiftedPose::<3, 5>::new(&y, &t).unwrap()).unwrap();
+    }
+    let mut lifted = 0.0;
+    for e in p.edges() {
+        let f = SeSyncFactor::new(key(e.i), key(e.j), e.clone()).unwrap();
+        let lin = slam_core::graph::Linearization::of(&f, &v).unwrap();
+        lifted += 0.5 * f.noise_model().squared_norm(lin.residual.as_view());
+    }
+    assert!((lifted - s.cost).abs() < 1e-12 * s.cost, "{lifted} vs {}", s.cost);
 }

@@ -20,6 +20,11 @@
 //!
 //! `η` is relative: `tolerance · ‖L_ρ + Σ‖` (Gershgorin bound, `≥ ‖Q̃‖₂`), because the
 //! eigenvalues scale with the weights (SE-Sync's `min_eig_num_tol` is absolute).
+//!
+//! The same test applies to a rank-`r` point of the staircase, `n` blocks `Y_i ∈ St(d, r)`:
+//! `Λ = SymBlockDiag_d(Q̃ YᵀY)` is still `d × d` per pose, and `S ⪰ 0` at a critical point means
+//! `Z = YᵀY` solves the SDP relaxation (the KKT conditions of §E.6). When it fails, the eigenvector
+//! of `λ_min` is the staircase's escape direction (module `staircase`).
 
 use faer::Side;
 use faer::linalg::solvers::Solve;
@@ -80,11 +85,13 @@ impl SymmetricOperator for CertificateMatrix<'_> {
     }
 }
 
-/// `Λ_p = sym((Q̃ R̂ᵀ)_p R̂_p)` for every pose `p`.
+/// `Λ_p = sym((Q̃ R̂ᵀ)_p R̂_p)` for every pose `p` (`R̂_p` a `d × d` rotation or an `r × d`
+/// lifted block).
 pub(crate) fn lagrange_multipliers(q: &ReducedQ, rotations: &[DMatrix<f64>]) -> Vec<DMatrix<f64>> {
     let (d, n) = (q.d, q.n);
+    let r = rotations.first().map_or(d, |b| b.nrows());
     // Columns k of Q̃ R̂ᵀ.
-    let images: Vec<Vec<f64>> = (0..d)
+    let images: Vec<Vec<f64>> = (0..r)
         .map(|k| {
             let x = row_vector(rotations, k, d);
             let mut y = vec![0.0; d * n];
@@ -94,14 +101,15 @@ pub(crate) fn lagrange_multipliers(q: &ReducedQ, rotations: &[DMatrix<f64>]) -> 
         .collect();
     (0..n)
         .map(|p| {
-            let b = DMatrix::from_fn(d, d, |a, k| images[k][p * d + a]);
+            let b = DMatrix::from_fn(d, r, |a, k| images[k][p * d + a]);
             let m = b * &rotations[p];
             (&m + m.transpose()) * 0.5
         })
         .collect()
 }
 
-/// Certifies `rotations` (`n` rotation matrices `d × d`) with relative tolerance `tolerance`.
+/// Certifies `rotations` (`n` rotation matrices `d × d`, or `n` lifted `r × d` blocks of a
+/// rank-`r` critical point) with relative tolerance `tolerance`.
 pub(crate) fn certify(
     q: &ReducedQ,
     rotations: &[DMatrix<f64>],

@@ -381,11 +381,13 @@ impl ReducedQ {
     }
 
     /// The optimal translations for `rotations` (pose 0 at the origin): `t_a = −L_a⁻¹ V_a x_k`
-    /// per coordinate `k`, `x_k` the `k`-th rows of the rotations.
+    /// per coordinate `k`, `x_k` the `k`-th rows of the rotations. For lifted `r × d` blocks
+    /// the translations have `r` coordinates.
     pub(crate) fn translations(&self, rotations: &[DMatrix<f64>]) -> Vec<DVector<f64>> {
         let (d, n) = (self.d, self.n);
-        let mut t = vec![DVector::zeros(d); n];
-        for k in 0..d {
+        let r = rotations.first().map_or(d, |b| b.nrows());
+        let mut t = vec![DVector::zeros(r); n];
+        for k in 0..r {
             let x = row_vector(rotations, k, d);
             let mut w = vec![0.0; n - 1];
             self.v.mul(&x, &mut w);
@@ -400,8 +402,8 @@ impl ReducedQ {
     }
 }
 
-/// `x_k`: the `k`-th rows of the rotations stacked (pose `p` at `p·d..p·d + d`), i.e. the
-/// `k`-th column of `Rᵀ`.
+/// `x_k`: the `k`-th rows of the rotations (or of lifted `r × d` blocks) stacked (pose `p` at
+/// `p·d..p·d + d`), i.e. the `k`-th column of `Rᵀ` (`Yᵀ`).
 pub(crate) fn row_vector(rotations: &[DMatrix<f64>], k: usize, d: usize) -> Vec<f64> {
     let mut x = vec![0.0; d * rotations.len()];
     for (p, r) in rotations.iter().enumerate() {

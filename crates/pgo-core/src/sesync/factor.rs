@@ -8,7 +8,7 @@
 //! and information `diag(2κ, …, 2κ, 2τ, …, 2τ)`, so that the optimiser's cost `½ Σ rᵀΩr` is
 //! SE-Sync's `F` exactly. `Y_i` is the `r × d` rotation block of pose `i` and `t_i ∈ ℝʳ` its
 //! translation: `r = d` for [`Se2`] and [`Se3`] (`Y_i = R_i`), `r > d` for the lifted poses
-//! of the Riemannian staircase (`Y_i ∈ St(d, r)`).
+//! of the Riemannian staircase ([`LiftedPose`](super::LiftedPose), `Y_i ∈ St(d, r)`).
 //! Minimising over rotations and translations together reaches the same critical points as
 //! minimising `tr(Q̃ YᵀY)` with the translations eliminated.
 //!
@@ -27,7 +27,7 @@ use super::SeSyncError;
 use super::data::SeSyncEdge;
 
 /// The SE-Sync term of one edge between two poses of type `G` ([`Se2`], [`Se3`] or a
-/// lifted pose of rank r > d).
+/// [`LiftedPose`](super::LiftedPose)).
 #[derive(Clone, Debug)]
 pub struct SeSyncFactor<G> {
     keys: [KeyId; 2],

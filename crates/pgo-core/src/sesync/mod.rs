@@ -31,6 +31,7 @@
 mod certificate;
 mod data;
 mod factor;
+mod stiefel;
 
 use faer::Side;
 use faer::linalg::solvers::Solve;
@@ -44,6 +45,7 @@ use thiserror::Error;
 pub use certificate::Certificate;
 pub use data::{SeSyncEdge, SeSyncProblem};
 pub use factor::{ChordalPose, SeSyncFactor};
+pub use stiefel::LiftedPose;
 
 use crate::eigen::{EigenError, EigenOptions};
 use crate::error::PgoError;
@@ -83,6 +85,9 @@ pub enum SeSyncError {
     #[error("local refinement: {0}")]
     Refinement(#[from] PgoError),
 }
+
+/// The largest rank of a lifted refinement.
+const MAX_RANK: usize = 10;
 
 /// The relative-decrease tolerance of the first refinement; [`solve`] tightens it by 100×
 /// per round, down to the optimizer's own, while the certificate fails.
@@ -329,17 +334,31 @@ fn chordal_rotations(problem: &SeSyncProblem) -> Result<Vec<DMatrix<f64>>, SeSyn
     Ok(rotations)
 }
 
-/// Local refinement of `F` from `rotations` (translations optimal for them) with pose 0 fixed.
+/// Local refinement of `F` from `blocks` (`r × d`; translations optimal for them) with pose 0
+/// fixed: over SE(d) at `r = d`, over `St(d, r) × ℝʳ` per pose above.
 fn refine(
     problem: &SeSyncProblem,
     q: &ReducedQ,
-    rotations: &[DMatrix<f64>],
+    blocks: &[DMatrix<f64>],
     options: &OptimizerOptions,
 ) -> Result<(Vec<DMatrix<f64>>, usize), SeSyncError> {
-    match problem.dimension() {
-        2 => refine_as::<Se2>(problem, q, rotations, options),
-        3 => refine_as::<Se3>(problem, q, rotations, options),
-        d => Err(SeSyncError::InvalidProblem(format!("dimension {d} is not 2 or 3"))),
+    let (d, r) = (problem.dimension(), blocks.first().map_or(0, |b| b.nrows()));
+    macro_rules! lifted {
+        ($d:literal: $($r:literal)*) => {
+            match r {
+                $($r => refine_as::<LiftedPose<$d, $r>>(problem, q, blocks, options),)*
+                _ => Err(SeSyncError::InvalidProblem(format!(
+                    "rank {r} is not between {} and {MAX_RANK}", $d
+                ))),
+            }
+        };
+    }
+    match (d, r) {
+        (2, 2) => refine_as::<Se2>(problem, q, blocks, options),
+        (3, 3) => refine_as::<Se3>(problem, q, blocks, options),
+        (2, _) => lifted!(2: 3 4 5 6 7 8 9 10),
+        (3, _) => lifted!(3: 4 5 6 7 8 9 10),
+        _ => Err(SeSyncError::InvalidProblem(format!("dimension {d} is not 2 or 3"))),
     }
 }
 
