@@ -1,6 +1,8 @@
 //! SE-Sync: the factor's Jacobians, the objective and its translation elimination, recovery of
-//! noise-free graphs, rejection of non-optimal candidates, and Clarabel's SDP relaxation as an
-//! independent oracle for the certified optimum on small graphs (dn ≤ 60).
+//! noise-free graphs, rejection of non-optimal candidates, Clarabel's SDP relaxation as an
+//! independent oracle for the certified optimum on small graphs (dn ≤ 60), and the Riemannian
+//! staircase: escape from rank-d critical points reached from random starts, the lifted
+//! factor's Jacobians, the escape curvature, and rounding.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -8,9 +10,11 @@ use clarabel::solver::{
 };
 use nalgebra::{DMatrix, DVector, Vector3, Vector6};
 use pgo_core::sesync::{
-    LiftedPose, SeSyncEdge, SeSyncFactor, SeSyncOptions, SeSyncProblem, certify, dense_data_matrix,
-    rotation_objective, solve,
+    ChordalPose, Initialization, LiftedPose, MAX_RANK, SeSyncEdge, SeSyncFactor, SeSyncOptions,
+    SeSyncProblem, certify, dense_data_matrix, escape_point, rotation_objective, round_solution,
+    solve,
 };
+use pgo_core::{Optimizer, OptimizerOptions};
 use proptest::prelude::*;
 use rand::Rng;
 use slam_core::graph::{Factor, Key, Values, Variable};
@@ -289,13 +293,191 @@ fn clarabel_sdp_optimum_equals_the_certified_cost() {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Lifted poses (St(d, r) × ℝʳ) for the Riemannian staircase.
+// The Riemannian staircase.
+
+/// A `d`-dimensional ring of `n` poses with odometry and chords to the third neighbour, every
+/// measurement perturbed by a twist uniform in `±noise` per component (the generator of
+/// `examples/sesync.rs`, `ring:D:N:NOISE:SEED`). From random rotations the rank-`d`
+/// refinement of a ring often stops at a winding: a critical point that is not the optimum.
+fn ring(d: usize, n: usize, noise: f64, seed: u64) -> SeSyncProblem {
+    let mut r = rng(seed);
+    let tau = std::f64::consts::TAU;
+    let mut edges = Vec::new();
+    for i in 0..n {
+        for j in [(i + 1) % n, (i + 3) % n] {
+            let (ai, aj) = (tau * i as f64 / n as f64, tau * j as f64 / n as f64);
+            if d == 2 {
+                let pose = |a: f64| {
+                    Se2::new(5.0 * a.cos(), 5.0 * a.sin(), a + std::f64::consts::FRAC_PI_2)
+                };
+                let w = nalgebra::Vector3::from_fn(|_, _| r.random_range(-noise..noise));
+                let z = pose(ai).between(&pose(aj)).compose(&Se2::exp(&w));
+                edges.push(edge2(i, j, &z, 4.0, 2.0));
+            } else {
+                let pose = |a: f64| {
+                    Se3::new(
+                        So3::rz(a) * So3::rx(0.3 * (3.0 * a).sin()),
+                        Vector3::new(5.0 * a.cos(), 5.0 * a.sin(), (2.0 * a).sin()),
+                    )
+                };
+                let w = Vector6::from_fn(|_, _| r.random_range(-noise..noise));
+                let z = pose(ai).between(&pose(aj)).compose(&Se3::exp(&w));
+                edges.push(edge3(i, j, &z, 4.0, 2.0));
+            }
+        }
+    }
+    SeSyncProblem::new(d, n, edges).unwrap()
+}
+
+fn random_options(seed: u64) -> SeSyncOptions {
+    SeSyncOptions { initialization: Initialization::Random { seed }, ..SeSyncOptions::default() }
+}
+
+/// `S = Q̃ − SymBlockDiag(Q̃ YᵀY)` densely, for blocks `r × d`.
+fn dense_certificate_matrix(q: &DMatrix<f64>, blocks: &[DMatrix<f64>]) -> DMatrix<f64> {
+    let y = stack(blocks);
+    let m = q * y.transpose() * &y;
+    let d = blocks[0].ncols();
+    let mut s = q.clone();
+    for p in 0..blocks.len() {
+        let b = m.view((p * d, p * d), (d, d));
+        let sym = (b + b.transpose()) * 0.5;
+        let mut target = s.view_mut((p * d, p * d), (d, d));
+        target -= sym;
+    }
+    s
+}
+
+/// `Y = [Y_1 ⋯ Y_n]` (`r × dn`).
+fn stack(blocks: &[DMatrix<f64>]) -> DMatrix<f64> {
+    let (r, d) = blocks[0].shape();
+    let mut y = DMatrix::zeros(r, d * blocks.len());
+    for (p, b) in blocks.iter().enumerate() {
+        y.view_mut((0, p * d), (r, d)).copy_from(b);
+    }
+    y
+}
+
+fn dense_lambda_min(s: &DMatrix<f64>) -> f64 {
+    s.clone().symmetric_eigen().eigenvalues.min()
+}
+
+/// LM on SE(d) with pose 0 fixed, to a gradient of 1e-12 (tighter than [`solve`] refines a
+/// candidate that clearly fails the certificate).
+fn polish(p: &SeSyncProblem, rotations: &[DMatrix<f64>]) -> Vec<DMatrix<f64>> {
+    fn run<G: ChordalPose>(p: &SeSyncProblem, rotations: &[DMatrix<f64>]) -> Vec<DMatrix<f64>> {
+        let key = |i: usize| Key::<G>::new(b'x', i as u32);
+        let mut values = Values::new();
+        let mut graph = slam_core::graph::FactorGraph::new();
+        let t = DVector::zeros(p.dimension());
+        for (i, r) in rotations.iter().enumerate() {
+            values.insert(key(i), G::from_blocks(r, &t).unwrap()).unwrap();
+        }
+        for e in p.edges() {
+            graph.add(SeSyncFactor::new(key(e.i), key(e.j), e.clone()).unwrap());
+        }
+        let options = OptimizerOptions {
+            relative_decrease_tolerance: 0.0,
+            absolute_decrease_tolerance: 0.0,
+            gradient_tolerance: 1e-12,
+            max_iterations: 2000,
+            ..OptimizerOptions::default()
+        };
+        Optimizer::new(options).with_fixed([key(0).id()]).run(&graph, &mut values).unwrap();
+        (0..rotations.len()).map(|i| values.get(key(i)).unwrap().rotation_block()).collect()
+    }
+    if p.dimension() == 2 { run::<Se2>(p, rotations) } else { run::<Se3>(p, rotations) }
+}
+
+/// (a): from random rotations the rank-`d` refinement stops at a critical point that fails the
+/// certificate; the staircase climbs, certifies, rounds, and ends at the chordal start's
+/// certified optimum and at Clarabel's SDP value.
+#[test]
+fn staircase_reaches_the_certified_optimum_from_random_starts() {
+    for (label, p, seed) in [
+        ("2-D ring, 20 poses", ring(2, 20, 0.3, 2), 6),
+        ("3-D ring, 20 poses", ring(3, 20, 0.5, 1), 2),
+    ] {
+        let d = p.dimension();
+        let reference = solve(&p, &SeSyncOptions::default()).unwrap();
+        assert!(reference.certificate.certified, "{label}: chordal start not certified");
+        assert_eq!((reference.rank, reference.staircase.len()), (d, 1), "{label}");
+        assert_eq!(reference.relaxation_bound, Some(reference.staircase[0].cost));
+
+        // Without the staircase the random start ends near a rank-d critical point, far above
+        // the optimum, whose certificate fails by far more than η.
+        let stuck =
+            solve(&p, &SeSyncOptions { max_rank_increase: 0, ..random_options(seed) }).unwrap();
+        let c = &stuck.certificate;
+        assert!(
+            !c.certified && c.lambda_min < -1e3 * c.tolerance,
+            "{label}: λ_min {}",
+            c.lambda_min
+        );
+        assert!(stuck.cost > 2.0 * reference.cost, "{label}: {} vs {}", stuck.cost, reference.cost);
+        assert_eq!((stuck.rank, stuck.staircase.len(), stuck.relaxation_bound), (d, 1, None));
+        let q = dense_data_matrix(&p).unwrap();
+        let s = dense_certificate_matrix(&q, &stuck.rotations);
+        let dense = dense_lambda_min(&s);
+        assert!(
+            (dense - c.lambda_min).abs() < 1e-8 * q.norm(),
+            "{label}: {dense} {}",
+            c.lambda_min
+        );
+        // Polished to exact stationarity (S Rᵀ = 0) it is the same critical point: a genuine
+        // spurious critical point, not an artefact of stopping early.
+        let polished = polish(&p, &stuck.rotations);
+        let s = dense_certificate_matrix(&q, &polished);
+        let stationarity = (&s * stack(&polished).transpose()).norm();
+        assert!(stationarity < 1e-7 * q.norm(), "{label}: ‖S Rᵀ‖ = {stationarity}");
+        let f = rotation_objective(&p, &polished).unwrap();
+        assert!((f - stuck.cost).abs() < 1e-6 * f, "{label}: polished {f} vs {}", stuck.cost);
+        let polished_lambda = dense_lambda_min(&s);
+        assert!(
+            (polished_lambda - c.lambda_min).abs() < 1e-3 * c.lambda_min.abs(),
+            "{label}: polished λ_min {polished_lambda} vs {}",
+            c.lambda_min
+        );
+
+        // With it: the same first level, then escapes up to a certified rank.
+        let sol = solve(&p, &random_options(seed)).unwrap();
+        let first = &sol.staircase[0];
+        assert_eq!((first.rank, first.certified, first.cost), (d, false, stuck.staircase[0].cost));
+        assert!(sol.rank > d && sol.rank <= d + 5, "{label}: rank {}", sol.rank);
+        for (k, level) in sol.staircase.iter().enumerate() {
+            assert_eq!(level.rank, d + k, "{label}");
+            let last = k + 1 == sol.staircase.len();
+            assert_eq!(level.certified, last, "{label}: level {k}");
+            assert_eq!(level.escape_step.is_some(), !last, "{label}: level {k}");
+            if let Some(f) = level.escape_cost {
+                assert!(f < level.cost, "{label}: escape at level {k} did not descend");
+                assert!(sol.staircase[k + 1].cost <= f, "{label}: level {} rose", k + 1);
+            }
+        }
+        assert!(sol.certificate.certified, "{label}: rounded solution not certified");
+        let rel = (sol.cost - reference.cost).abs() / reference.cost;
+        assert!(rel < 1e-6, "{label}: {} vs chordal start {}", sol.cost, reference.cost);
+        let bound = sol.relaxation_bound.unwrap();
+        assert!((bound - sol.cost).abs() < 1e-6 * sol.cost, "{label}: bound {bound}");
+        let sdp = sdp_optimum(&q, d);
+        let rel = (sdp - sol.cost).abs() / sol.cost;
+        eprintln!(
+            "{label}: staircase {} chordal {} SDP {sdp} rel {rel:.1e}",
+            sol.cost, reference.cost
+        );
+        assert!(rel < 1e-6, "{label}: staircase {} SDP {sdp}", sol.cost);
+    }
+}
 
 /// Random `r × d` matrix with orthonormal columns.
 fn random_stiefel(r: usize, d: usize, g: &mut impl Rng) -> DMatrix<f64> {
     let m = DMatrix::from_fn(r, d, |_, _| g.random_range(-1.0..1.0));
     let svd = m.svd(true, true);
     svd.u.unwrap() * svd.v_t.unwrap()
+}
+
+fn random_orthogonal(r: usize, g: &mut impl Rng) -> DMatrix<f64> {
+    random_stiefel(r, r, g)
 }
 
 fn random_lifted<const D: usize, const R: usize>(g: &mut impl Rng) -> LiftedPose<D, R> {
@@ -369,4 +551,136 @@ fn lifted_objective_extends_the_rank_d_objective() {
         lifted += 0.5 * f.noise_model().squared_norm(lin.residual.as_view());
     }
     assert!((lifted - s.cost).abs() < 1e-12 * s.cost, "{lifted} vs {}", s.cost);
+}
+
+/// (b): `f(Y⁺(α)) = f(Y) + α² λ_min + O(α⁴)` along the escape direction of a rejected
+/// critical point (the curvature the staircase relies on), and the certificate of lifted
+/// `r × d` blocks against the dense `S`.
+#[test]
+fn escape_direction_has_the_certificate_curvature() {
+    let p = ring(2, 20, 0.3, 2);
+    let stuck = solve(&p, &SeSyncOptions { max_rank_increase: 0, ..random_options(6) }).unwrap();
+    let c = &stuck.certificate;
+    assert!(!c.certified);
+    let f0 = rotation_objective(&p, &stuck.rotations).unwrap();
+    let mut errors = Vec::new();
+    for alpha in [1e-1, 3e-2, 1e-2] {
+        let lifted = escape_point(&stuck.rotations, &c.eigenvector, alpha).unwrap();
+        assert_eq!(lifted[0].shape(), (3, 2));
+        for y in &lifted {
+            assert!((y.transpose() * y - DMatrix::<f64>::identity(2, 2)).norm() < 1e-13);
+        }
+        let f = rotation_objective(&p, &lifted).unwrap();
+        let curvature = (f - f0) / (alpha * alpha);
+        errors.push((curvature - c.lambda_min).abs());
+        eprintln!("α {alpha}: (f − f₀)/α² = {curvature} λ_min {}", c.lambda_min);
+    }
+    // Even in α: the error falls as α² (×100 per 10× in α), down to 1e-4 relative.
+    assert!(errors[2] < 1e-4 * c.lambda_min.abs(), "{errors:?}");
+    assert!(errors[2] < 2e-2 * errors[0], "{errors:?}");
+
+    // The certificate at a lifted point (here not critical, so S is indefinite) matches the
+    // dense S = Q̃ − SymBlockDiag(Q̃ YᵀY).
+    let lifted = escape_point(&stuck.rotations, &c.eigenvector, 1.0).unwrap();
+    let q = dense_data_matrix(&p).unwrap();
+    let dense = dense_lambda_min(&dense_certificate_matrix(&q, &lifted));
+    let lc = certify(&p, &lifted, &SeSyncOptions::default()).unwrap();
+    assert!(!lc.certified);
+    assert!((dense - lc.lambda_min).abs() < 1e-7 * q.norm(), "{dense} vs {}", lc.lambda_min);
+    let y = stack(&lifted);
+    let f_dense = (&y * &q * y.transpose()).trace();
+    let f = rotation_objective(&p, &lifted).unwrap();
+    assert!((f - f_dense).abs() < 1e-10 * f, "{f} vs {f_dense}");
+}
+
+/// (c): rounding returns a rank-`d` solution exactly, whether given as rotations, lifted into
+/// a higher rank by an orthogonal map, or reflected; the certificate and objective are
+/// invariant under the lifting.
+#[test]
+fn rounding_preserves_a_rank_d_solution() {
+    let mut g = rng(31);
+    for p in [graph3(15, 0.2, 2).0, graph2(24, 0.3, 3)] {
+        let d = p.dimension();
+        let options = SeSyncOptions::default();
+        let s = solve(&p, &options).unwrap();
+        assert_eq!(s.rotations[0], DMatrix::<f64>::identity(d, d));
+        let err = |rounded: &[DMatrix<f64>]| {
+            rounded.iter().zip(&s.rotations).map(|(a, b)| (a - b).norm()).fold(0.0, f64::max)
+        };
+        assert!(err(&round_solution(&s.rotations).unwrap()) < 1e-12);
+        for r in [d + 1, d + 3] {
+            let lift = random_orthogonal(r, &mut g);
+            for reflect in [false, true] {
+                let mut f = DMatrix::<f64>::identity(d, d);
+                if reflect {
+                    f[(d - 1, d - 1)] = -1.0;
+                }
+                let lifted: Vec<DMatrix<f64>> = s
+                    .rotations
+                    .iter()
+                    .map(|m| &lift * (&f * m).resize_vertically(r, 0.0))
+                    .collect();
+                let e = err(&round_solution(&lifted).unwrap());
+                assert!(e < 1e-12, "d {d} r {r} reflect {reflect}: {e}");
+                let f_lifted = rotation_objective(&p, &lifted).unwrap();
+                assert!((f_lifted - s.cost).abs() < 1e-9 * s.cost);
+                let c = certify(&p, &lifted, &options).unwrap();
+                assert!(c.certified && c.lambda_min >= -c.tolerance, "d {d} r {r}");
+            }
+        }
+    }
+}
+
+#[test]
+fn odometry_and_given_initialisations() {
+    let (p, truth) = graph3(20, 0.0, 1);
+    let s = solve(
+        &p,
+        &SeSyncOptions { initialization: Initialization::Odometry, ..SeSyncOptions::default() },
+    )
+    .unwrap();
+    assert!(s.initial_cost < 1e-10 && s.cost < 1e-20, "{} {}", s.initial_cost, s.cost);
+    let given: Vec<DMatrix<f64>> =
+        truth.iter().map(|x| mat(x.rotation().matrix().iter().copied(), 3)).collect();
+    let s = solve(
+        &p,
+        &SeSyncOptions {
+            initialization: Initialization::Rotations(given),
+            ..SeSyncOptions::default()
+        },
+    )
+    .unwrap();
+    assert!(s.initial_cost < 1e-10 && s.certificate.certified);
+}
+
+#[test]
+fn bad_staircase_input_is_an_error() {
+    use pgo_core::sesync::SeSyncError;
+    let (p, _) = graph3(6, 0.1, 1);
+    let too_high = SeSyncOptions { max_rank_increase: MAX_RANK, ..SeSyncOptions::default() };
+    assert!(matches!(solve(&p, &too_high), Err(SeSyncError::InvalidOptions(_))));
+    for step in [0.0, 2.0, f64::NAN] {
+        let o = SeSyncOptions { escape_min_step: step, ..SeSyncOptions::default() };
+        assert!(matches!(solve(&p, &o), Err(SeSyncError::InvalidOptions(_))));
+    }
+    for given in [vec![], vec![DMatrix::<f64>::identity(2, 2); 6], vec![DMatrix::zeros(3, 3); 6]] {
+        let o = SeSyncOptions {
+            initialization: Initialization::Rotations(given),
+            ..SeSyncOptions::default()
+        };
+        assert!(matches!(solve(&p, &o), Err(SeSyncError::InvalidProblem(_))));
+    }
+    let id = DMatrix::<f64>::identity(3, 3);
+    assert!(round_solution(&[]).is_err());
+    assert!(round_solution(&[id.clone(), DMatrix::identity(4, 3)]).is_err());
+    assert!(round_solution(&[DMatrix::identity(2, 3)]).is_err());
+    assert!(round_solution(&[DMatrix::from_element(3, 3, f64::NAN)]).is_err());
+    assert!(escape_point(&[id.clone(), id.clone()], &[0.0; 5], 1.0).is_err());
+    assert!(certify(&p, &vec![DMatrix::identity(3, 2); 6], &SeSyncOptions::default()).is_err());
+    assert!(rotation_objective(&p, &vec![id; 5]).is_err());
+    assert!(LiftedPose::<3, 4>::new(&DMatrix::zeros(4, 3), &DVector::zeros(4)).is_err());
+    assert!(LiftedPose::<3, 4>::new(&DMatrix::identity(3, 3), &DVector::zeros(4)).is_err());
+    let (i, j) = (Key::<LiftedPose<3, 4>>::new(b'y', 0), Key::<LiftedPose<3, 4>>::new(b'y', 1));
+    let planar = edge2(0, 1, &Se2::identity(), 1.0, 1.0);
+    assert!(SeSyncFactor::new(i, j, planar).is_err());
 }

@@ -10,33 +10,43 @@
 //! `F(R, t) = Σ κ‖R_j − R_i R_ij‖²_F + τ‖t_j − t_i − R_i t_ij‖²` over `R_i ∈ SO(d)`,
 //! `t_i ∈ ℝ^d` (no ½: the published optimal values are in this convention).
 //!
-//! # The solver ([`solve`])
+//! # The solver ([`solve`]): a Riemannian staircase
 //!
-//! 1. **Chordal initialisation** of the rotations: the connection-Laplacian least squares
-//!    with the first rotation fixed, each relaxed matrix projected to SO(d).
-//! 2. **Local refinement** of `F` over rotations and translations together with the crate's
-//!    Levenberg–Marquardt ([`SeSyncFactor`]: the optimiser's `½ Σ rᵀΩr` is `F`), converged
-//!    to a relative decrease of 1e-8, then 1e-10, then 1e-12 while the certificate fails (a
-//!    candidate short of stationarity shows negative curvature of the order of its gradient).
+//! 1. **Initialisation** of the rotations ([`Initialization`]; default chordal: the
+//!    connection-Laplacian least squares with the first rotation fixed, each relaxed matrix
+//!    projected to SO(d)).
+//! 2. **Local refinement at rank `r`** (first `r = d`) of `F` over rotation blocks and
+//!    translations together with the crate's Levenberg–Marquardt ([`SeSyncFactor`]: the
+//!    optimiser's `½ Σ rᵀΩr` is `F`), converged to a relative decrease of 1e-8, then 1e-10,
+//!    then 1e-12 while the certificate fails by less than `10³ η` (a candidate short of
+//!    stationarity shows negative curvature of the order of its gradient; far more negative
+//!    curvature is a saddle, escaped at once). At `r = d` the poses are [`Se2`] / [`Se3`]; at
+//!    `r > d` they are [`LiftedPose`]s, `Y_i ∈ St(d, r)` and `t_i ∈ ℝʳ` (the same factor, the
+//!    same sparse LM, `r d − d(d+1)/2 + r` coordinates per pose).
 //! 3. **Certificate** ([`Certificate`], module `certificate`): `Λ` and `S = Q̃ − Λ`,
 //!    `λ_min(S)` by LOBPCG and the exact positive-definiteness test of `S + ηI` by sparse
-//!    Cholesky. A certified candidate is a global minimiser (up to `η`).
+//!    Cholesky. At rank `d` a certified candidate is a global minimiser (up to `η`); at rank
+//!    `r > d`, `YᵀY` solves the SDP relaxation, whose value bounds `F*` from below.
+//! 4. **Saddle escape** (module `staircase`) when the certificate fails and
+//!    `r < d + max_rank_increase`: `[Y; α vᵀ]` projected to `St(d, r + 1)`, `v` the eigenvector
+//!    of `λ_min`, with backtracking on `α`; back to 2 at rank `r + 1`.
+//! 5. **Rounding** ([`round_solution`]) of a rank-`r > d` end point to SO(d) (top-`d` rows of
+//!    its SVD, reflection fixed, blocks projected), refinement at rank `d` from there, and the
+//!    certificate of the result.
 //!
-//! A candidate that fails the certificate is returned as it is, `certified: false` with its
-//! `λ_min` and eigenvector: SE-Sync's rank staircase (lifting to `St(d, r)ⁿ`, `r > d`, and
-//! escaping the saddle along the eigenvector) is not implemented. On every benchmark graph
-//! of `$SLAM_DATA/g2o` (crate README) the rank-`d` critical point reached from the chordal
-//! start is certified.
+//! A level whose certificate fails at the largest rank (or whose escape finds no descent) ends
+//! the staircase: the result is then `certified: false` with its `λ_min` and eigenvector.
+//! From the chordal start every benchmark graph of `$SLAM_DATA/g2o` (crate README) is
+//! certified at rank `d`, so steps 4–5 never run there and results and times are those of the
+//! rank-`d` solver; from a random start the staircase is what reaches the optimum.
 
 mod certificate;
 mod data;
 mod factor;
+mod init;
+mod staircase;
 mod stiefel;
 
-use faer::Side;
-use faer::linalg::solvers::Solve;
-use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
-use faer::sparse::{SparseColMat, Triplet};
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 use slam_core::graph::{FactorGraph, Key, Values};
 use slam_core::{Se2, Se3, So3};
@@ -45,6 +55,8 @@ use thiserror::Error;
 pub use certificate::Certificate;
 pub use data::{SeSyncEdge, SeSyncProblem};
 pub use factor::{ChordalPose, SeSyncFactor};
+pub use init::Initialization;
+pub use staircase::{MAX_RANK, escape_point, round_solution};
 pub use stiefel::LiftedPose;
 
 use crate::eigen::{EigenError, EigenOptions};
@@ -72,6 +84,9 @@ pub enum SeSyncError {
     /// The problem as a whole is unusable.
     #[error("invalid SE-Sync problem: {0}")]
     InvalidProblem(String),
+    /// The options are unusable.
+    #[error("invalid SE-Sync options: {0}")]
+    InvalidOptions(String),
     /// The measurement graph is not connected (its reduced Laplacian is singular).
     #[error("the measurement graph is not connected: some poses are not related to pose 0")]
     Disconnected,
@@ -86,24 +101,37 @@ pub enum SeSyncError {
     Refinement(#[from] PgoError),
 }
 
-/// The largest rank of a lifted refinement.
-const MAX_RANK: usize = 10;
-
 /// The relative-decrease tolerance of the first refinement; [`solve`] tightens it by 100×
 /// per round, down to the optimizer's own, while the certificate fails.
 const FIRST_REFINEMENT_TOLERANCE: f64 = 1e-8;
 
+/// A failed certificate with `λ_min < −SADDLE_RATIO·η` is taken as a saddle (or a spurious
+/// local minimum) to escape, not as a candidate to polish: on the benchmark graphs the
+/// rank-`d` candidates certify with `|λ_min| ≤ 1.4·10⁻³ η`, while the critical points reached
+/// from random starts (tests, README) fail with `λ_min ≈ −10⁴…−10⁵ η`.
+const SADDLE_RATIO: f64 = 1e3;
+
 /// Options of [`solve`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct SeSyncOptions {
-    /// The local refinement (defaults: Levenberg–Marquardt, at most 300 iterations per round).
-    /// Its relative-decrease tolerance (default 1e-12) is the tightest one used: [`solve`]
-    /// first refines to 1e-8 and tightens by 100× per round only while the certificate fails.
+    /// The local refinement at every rank (defaults: Levenberg–Marquardt, at most 300
+    /// iterations per round). Its relative-decrease tolerance (default 1e-12) is the tightest
+    /// one used: [`solve`] first refines to 1e-8 and tightens by 100× per round only while the
+    /// certificate fails.
     pub optimizer: OptimizerOptions,
     /// Relative certificate tolerance: `η = tolerance · ‖L_ρ + Σ‖` (default 1e-6).
     pub tolerance: f64,
     /// LOBPCG options for `λ_min(S)` (default: block of 4, residual tolerance 1e-8 relative).
     pub eigen: EigenOptions,
+    /// Where the rank-`d` refinement starts (default [`Initialization::Chordal`]).
+    pub initialization: Initialization,
+    /// The staircase climbs at most to rank `d + max_rank_increase` (default 5; 0 disables the
+    /// staircase, so a rank-`d` candidate that fails the certificate is returned as it is).
+    /// `d + max_rank_increase` may not exceed [`MAX_RANK`].
+    pub max_rank_increase: usize,
+    /// Smallest saddle-escape step tried, as a fraction of the first (default 1e-6; the step
+    /// halves from `α₀ = 1 / max_i ‖v_i‖`, about 20 trials down to it).
+    pub escape_min_step: f64,
 }
 
 impl Default for SeSyncOptions {
@@ -118,8 +146,30 @@ impl Default for SeSyncOptions {
             },
             tolerance: 1e-6,
             eigen: EigenOptions { tolerance: 1e-8, block_size: 4, ..EigenOptions::default() },
+            initialization: Initialization::Chordal,
+            max_rank_increase: 5,
+            escape_min_step: 1e-6,
         }
     }
+}
+
+/// One level of the staircase: the rank-`r` critical point reached and its certificate.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StaircaseLevel {
+    /// The rank `r`.
+    pub rank: usize,
+    /// Local-refinement iterations at this rank.
+    pub iterations: usize,
+    /// `tr(Q̃ YᵀY)` at the critical point (at rank `d`, `F` with optimal translations).
+    pub cost: f64,
+    /// Whether the certificate held here.
+    pub certified: bool,
+    /// LOBPCG's `λ_min(S)` here.
+    pub lambda_min: f64,
+    /// The saddle-escape step `α` to rank `r + 1`, if the staircase went on.
+    pub escape_step: Option<f64>,
+    /// `tr(Q̃ Y⁺ᵀY⁺)` at the escape point, if the staircase went on.
+    pub escape_cost: Option<f64>,
 }
 
 /// The solution of [`solve`].
@@ -127,16 +177,24 @@ impl Default for SeSyncOptions {
 pub struct SeSyncSolution {
     /// `F` at the solution.
     pub cost: f64,
-    /// `F` at the chordal initialisation (with optimal translations).
+    /// `F` at the initial rotations (with optimal translations).
     pub initial_cost: f64,
     /// The rotations, one `d × d` matrix per pose (pose 0's frame is the world's).
     pub rotations: Vec<DMatrix<f64>>,
     /// The translations (pose 0 at the origin).
     pub translations: Vec<DVector<f64>>,
-    /// The certificate of the final candidate.
+    /// The certificate of the final (rank-`d`) candidate.
     pub certificate: Certificate,
-    /// Local-refinement iterations.
+    /// Local-refinement iterations in all: every level, plus the rank-`d` refinement after
+    /// rounding.
     pub iterations: usize,
+    /// The rank of the last staircase level (`d` when the rank-`d` candidate certified).
+    pub rank: usize,
+    /// The levels climbed, from rank `d`.
+    pub staircase: Vec<StaircaseLevel>,
+    /// The optimal value of the SDP relaxation when a level certified, a lower bound on the
+    /// optimum (equal to `cost` when the relaxation is exact and the result certified).
+    pub relaxation_bound: Option<f64>,
 }
 
 impl SeSyncSolution {
@@ -165,17 +223,26 @@ impl SeSyncSolution {
     }
 }
 
-/// `F` at the optimal translations for `rotations`, `tr(Q̃ RᵀR)`.
+/// `F` at the optimal translations for `rotations`, `tr(Q̃ RᵀR)`; for lifted `r × d` blocks
+/// `Y_i ∈ St(d, r)`, the rank-`r` objective `tr(Q̃ YᵀY)`.
+///
+/// # Errors
+///
+/// [`SeSyncError::InvalidProblem`] unless there are `n` blocks of one shape `r × d`, `r ≥ d`,
+/// all finite; otherwise as [`solve`].
 pub fn rotation_objective(
     problem: &SeSyncProblem,
     rotations: &[DMatrix<f64>],
 ) -> Result<f64, SeSyncError> {
+    check_blocks(problem, rotations)?;
     let q = ReducedQ::new(problem)?;
     Ok(rotation_cost(&q, rotations))
 }
 
+/// `tr(Q̃ YᵀY)` for blocks `r × d` (rotations: `r = d`).
 fn rotation_cost(q: &ReducedQ, rotations: &[DMatrix<f64>]) -> f64 {
-    (0..q.d)
+    let r = rotations.first().map_or(q.d, |b| b.nrows());
+    (0..r)
         .map(|k| {
             let x = row_vector(rotations, k, q.d);
             let mut y = vec![0.0; x.len()];
@@ -211,28 +278,36 @@ pub fn dense_data_matrix(problem: &SeSyncProblem) -> Result<DMatrix<f64>, SeSync
     Ok((&out + out.transpose()) * 0.5)
 }
 
-/// Certifies candidate rotations of `problem` (see [`Certificate`]).
+/// Certifies candidate rotations of `problem` (see [`Certificate`]), or lifted `r × d` blocks
+/// of a rank-`r` point (the SDP relaxation's certificate at `Z = YᵀY`).
 ///
 /// # Errors
 ///
-/// As [`solve`].
+/// [`SeSyncError::InvalidProblem`] unless there are `n` blocks of one shape `r × d`, `r ≥ d`,
+/// all finite; otherwise as [`solve`].
 pub fn certify(
     problem: &SeSyncProblem,
     rotations: &[DMatrix<f64>],
     options: &SeSyncOptions,
 ) -> Result<Certificate, SeSyncError> {
-    check_rotations(problem, rotations)?;
+    check_blocks(problem, rotations)?;
     let q = ReducedQ::new(problem)?;
     certificate::certify(&q, rotations, options.tolerance, &options.eigen)
 }
 
-fn check_rotations(problem: &SeSyncProblem, rotations: &[DMatrix<f64>]) -> Result<(), SeSyncError> {
+/// `n` blocks of one shape `r × d` (`r ≥ d`, the problem's `d`), all finite.
+fn check_blocks(problem: &SeSyncProblem, blocks: &[DMatrix<f64>]) -> Result<(), SeSyncError> {
     let d = problem.dimension();
-    if rotations.len() != problem.num_poses() || rotations.iter().any(|r| r.shape() != (d, d)) {
+    if blocks.len() != problem.num_poses() {
         return Err(SeSyncError::InvalidProblem(format!(
-            "expected {} rotations of {d} × {d}",
-            problem.num_poses()
+            "expected {} rotations, got {}",
+            problem.num_poses(),
+            blocks.len()
         )));
+    }
+    let (_, cols) = staircase::block_shape(blocks)?;
+    if cols != d {
+        return Err(SeSyncError::InvalidProblem(format!("expected blocks of {d} columns")));
     }
     Ok(())
 }
@@ -242,96 +317,112 @@ fn check_rotations(problem: &SeSyncProblem, rotations: &[DMatrix<f64>]) -> Resul
 /// # Errors
 ///
 /// [`SeSyncError::Disconnected`] for a graph whose poses are not all related to pose 0,
-/// [`SeSyncError::InvalidProblem`] for a single pose, [`SeSyncError::Refinement`] if the local
-/// optimiser fails, and [`SeSyncError::LinearAlgebra`] / [`SeSyncError::Eigen`] for failures
-/// of the numerical kernels.
+/// [`SeSyncError::InvalidProblem`] for a single pose or unusable initial rotations,
+/// [`SeSyncError::InvalidOptions`] for a maximum rank above [`MAX_RANK`] or an escape step
+/// outside `(0, 1]`, [`SeSyncError::Refinement`] if the local optimiser fails, and
+/// [`SeSyncError::LinearAlgebra`] / [`SeSyncError::Eigen`] for failures of the numerical
+/// kernels.
 pub fn solve(
     problem: &SeSyncProblem,
     options: &SeSyncOptions,
 ) -> Result<SeSyncSolution, SeSyncError> {
+    let d = problem.dimension();
+    let max_rank = d.saturating_add(options.max_rank_increase);
+    if max_rank > MAX_RANK {
+        return Err(SeSyncError::InvalidOptions(format!(
+            "maximum rank {max_rank} is above the supported {MAX_RANK}"
+        )));
+    }
+    if !(options.escape_min_step > 0.0 && options.escape_min_step <= 1.0) {
+        return Err(SeSyncError::InvalidOptions(format!(
+            "escape_min_step {} is not in (0, 1]",
+            options.escape_min_step
+        )));
+    }
     let q = ReducedQ::new(problem)?;
-    let mut rotations = chordal_rotations(problem)?;
-    let initial_cost = rotation_cost(&q, &rotations);
-    // Refine, certify, and polish further only if the certificate fails: a candidate short of
-    // exact stationarity shows negative curvature of the order of its gradient.
+    let mut blocks = init::initial_rotations(problem, &options.initialization)?;
+    let initial_cost = rotation_cost(&q, &blocks);
+    let mut iterations = 0;
+    let mut staircase = Vec::new();
+    let last = loop {
+        let (refined, its, c) = refine_and_certify(problem, &q, &blocks, options)?;
+        blocks = refined;
+        iterations += its;
+        let cost = rotation_cost(&q, &blocks);
+        staircase.push(StaircaseLevel {
+            rank: blocks[0].nrows(),
+            iterations: its,
+            cost,
+            certified: c.certified,
+            lambda_min: c.lambda_min,
+            escape_step: None,
+            escape_cost: None,
+        });
+        if c.certified || blocks[0].nrows() >= max_rank {
+            break c;
+        }
+        let Some(e) = staircase::escape(&q, &blocks, &c, cost, options.escape_min_step)? else {
+            break c;
+        };
+        if let Some(level) = staircase.last_mut() {
+            level.escape_step = Some(e.step);
+            level.escape_cost = Some(e.cost);
+        }
+        blocks = e.blocks;
+    };
+    let rank = blocks[0].nrows();
+    let relaxation_bound = if last.certified { staircase.last().map(|l| l.cost) } else { None };
+    let (rotations, certificate) = if rank == d {
+        (blocks, last)
+    } else {
+        let rounded = round_solution(&blocks)?;
+        let (refined, its, c) = refine_and_certify(problem, &q, &rounded, options)?;
+        iterations += its;
+        (refined, c)
+    };
+    let translations = q.translations(&rotations);
+    let cost = problem.objective(&rotations, &translations);
+    Ok(SeSyncSolution {
+        cost,
+        initial_cost,
+        rotations,
+        translations,
+        certificate,
+        iterations,
+        rank,
+        staircase,
+        relaxation_bound,
+    })
+}
+
+/// Refines `blocks` at their rank and certifies the result, polishing further only if the
+/// certificate fails by little (`−SADDLE_RATIO·η ≤ λ_min < −η`): a candidate short of exact
+/// stationarity shows negative curvature of the order of its gradient, while curvature far
+/// below `−η` is a saddle or a spurious minimum, which the staircase escapes instead. Returns
+/// the refined blocks, the iterations and the certificate.
+fn refine_and_certify(
+    problem: &SeSyncProblem,
+    q: &ReducedQ,
+    blocks: &[DMatrix<f64>],
+    options: &SeSyncOptions,
+) -> Result<(Vec<DMatrix<f64>>, usize, Certificate), SeSyncError> {
     let mut iterations = 0;
     let mut optimizer = options.optimizer.clone();
     let tightest = optimizer.relative_decrease_tolerance;
     optimizer.relative_decrease_tolerance = tightest.max(FIRST_REFINEMENT_TOLERANCE);
-    let certificate = loop {
-        let (refined, its) = refine(problem, &q, &rotations, &optimizer)?;
-        rotations = refined;
+    let mut current = blocks.to_vec();
+    loop {
+        let (refined, its) = refine(problem, q, &current, &optimizer)?;
+        current = refined;
         iterations += its;
-        let c = certificate::certify(&q, &rotations, options.tolerance, &options.eigen)?;
-        if c.certified || optimizer.relative_decrease_tolerance <= tightest {
-            break c;
+        let c = certificate::certify(q, &current, options.tolerance, &options.eigen)?;
+        let saddle = c.lambda_min < -SADDLE_RATIO * c.tolerance;
+        if c.certified || saddle || optimizer.relative_decrease_tolerance <= tightest {
+            return Ok((current, iterations, c));
         }
         optimizer.relative_decrease_tolerance =
             (optimizer.relative_decrease_tolerance * 1e-2).max(tightest);
-    };
-    let translations = q.translations(&rotations);
-    let cost = problem.objective(&rotations, &translations);
-    Ok(SeSyncSolution { cost, initial_cost, rotations, translations, certificate, iterations })
-}
-
-/// Chordal initialisation: `min Σ κ‖x_j − R_ijᵀ x_i‖²` per row `k` with `x_0 = e_k`, then
-/// projection to SO(d).
-fn chordal_rotations(problem: &SeSyncProblem) -> Result<Vec<DMatrix<f64>>, SeSyncError> {
-    let (d, n) = (problem.dimension(), problem.num_poses());
-    let m = d * (n - 1);
-    let var = |p: usize| p.checked_sub(1);
-    let mut t: Vec<Triplet<usize, usize, f64>> = Vec::new();
-    let mut rhs = faer::Mat::<f64>::zeros(m, d);
-    for e in problem.edges() {
-        // κ‖x_j − Zᵀ x_i‖²: blocks (i,i) += κI, (j,j) += κI, (j,i) = −κZᵀ, (i,j) = −κZ.
-        for a in 0..d {
-            for p in [e.i, e.j] {
-                if let Some(vp) = var(p) {
-                    t.push(Triplet::new(vp * d + a, vp * d + a, e.kappa));
-                }
-            }
-            for b in 0..d {
-                let z = e.kappa * e.rotation[(a, b)];
-                // Block (i, j) entry (a, b) = −κ Z[a, b]; (j, i) entry (b, a) the same.
-                match (var(e.i), var(e.j)) {
-                    (Some(vi), Some(vj)) => {
-                        t.push(Triplet::new(vi * d + a, vj * d + b, -z));
-                        t.push(Triplet::new(vj * d + b, vi * d + a, -z));
-                    }
-                    // x_0 = e_k is known: move −κZ x_0 to the right-hand side.
-                    (Some(vi), None) => {
-                        // Row (i, a), column (j = 0, b): rhs[(i a), k] += κ Z[a, b] δ_bk.
-                        rhs[(vi * d + a, b)] += z;
-                    }
-                    (None, Some(vj)) => {
-                        rhs[(vj * d + b, a)] += z;
-                    }
-                    (None, None) => {}
-                }
-            }
-        }
     }
-    t.retain(|x| x.row >= x.col);
-    let h = SparseColMat::<usize, f64>::try_new_from_triplets(m, m, &t)
-        .map_err(|e| SeSyncError::LinearAlgebra(format!("{e:?}")))?;
-    let symbolic = SymbolicLlt::try_new(h.symbolic(), Side::Lower)
-        .map_err(|e| SeSyncError::LinearAlgebra(format!("{e:?}")))?;
-    let llt = Llt::try_new_with_symbolic(symbolic, h.as_ref(), Side::Lower)
-        .map_err(|_| SeSyncError::Disconnected)?;
-    llt.solve_in_place(rhs.as_mut());
-    let mut rotations = vec![DMatrix::identity(d, d)];
-    for p in 1..n {
-        let mut mp = DMatrix::zeros(d, d);
-        for k in 0..d {
-            for a in 0..d {
-                mp[(k, a)] = rhs[((p - 1) * d + a, k)];
-            }
-        }
-        rotations.push(certificate::project_to_rotation(&mp).ok_or_else(|| {
-            SeSyncError::InvalidProblem(format!("the relaxed rotation of pose {p} is degenerate"))
-        })?);
-    }
-    Ok(rotations)
 }
 
 /// Local refinement of `F` from `blocks` (`r × d`; translations optimal for them) with pose 0
@@ -347,7 +438,7 @@ fn refine(
         ($d:literal: $($r:literal)*) => {
             match r {
                 $($r => refine_as::<LiftedPose<$d, $r>>(problem, q, blocks, options),)*
-                _ => Err(SeSyncError::InvalidProblem(format!(
+                _ => Err(SeSyncError::InvalidOptions(format!(
                     "rank {r} is not between {} and {MAX_RANK}", $d
                 ))),
             }
