@@ -10,14 +10,14 @@ use clarabel::solver::{
 };
 use nalgebra::{DMatrix, DVector, Vector3, Vector6};
 use pgo_core::sesync::{
-    ChordalPose, Initialization, LiftedPose, MAX_RANK, SeSyncEdge, SeSyncFactor, SeSyncOptions,
-    SeSyncProblem, certify, dense_data_matrix, escape_point, rotation_objective, round_solution,
-    solve,
+    ChordalPose, Initialization, SeSyncEdge, SeSyncFactor, SeSyncOptions, SeSyncProblem,
+    TrustRegionOptions, certify, dense_data_matrix, escape_point, riemannian_gradient,
+    riemannian_hessian, rotation_objective, round_solution, solve,
 };
 use pgo_core::{Optimizer, OptimizerOptions};
 use proptest::prelude::*;
 use rand::Rng;
-use slam_core::graph::{Factor, Key, Values, Variable};
+use slam_core::graph::{Key, Values};
 use slam_core::{LieGroup, Se2, Se3, So3};
 use slam_testkit::strategies as st;
 use slam_testkit::{check_factor_jacobians, rng};
@@ -402,7 +402,7 @@ fn staircase_reaches_the_certified_optimum_from_random_starts() {
         let reference = solve(&p, &SeSyncOptions::default()).unwrap();
         assert!(reference.certificate.certified, "{label}: chordal start not certified");
         assert_eq!((reference.rank, reference.staircase.len()), (d, 1), "{label}");
-        assert_eq!(reference.relaxation_bound, Some(reference.staircase[0].cost));
+        assert_eq!(reference.relaxation_value, Some(reference.staircase[0].cost));
 
         // Without the staircase the random start ends near a rank-d critical point, far above
         // the optimum, whose certificate fails by far more than η.
@@ -415,7 +415,7 @@ fn staircase_reaches_the_certified_optimum_from_random_starts() {
             c.lambda_min
         );
         assert!(stuck.cost > 2.0 * reference.cost, "{label}: {} vs {}", stuck.cost, reference.cost);
-        assert_eq!((stuck.rank, stuck.staircase.len(), stuck.relaxation_bound), (d, 1, None));
+        assert_eq!((stuck.rank, stuck.staircase.len(), stuck.relaxation_value), (d, 1, None));
         let q = dense_data_matrix(&p).unwrap();
         let s = dense_certificate_matrix(&q, &stuck.rotations);
         let dense = dense_lambda_min(&s);
@@ -457,7 +457,7 @@ fn staircase_reaches_the_certified_optimum_from_random_starts() {
         assert!(sol.certificate.certified, "{label}: rounded solution not certified");
         let rel = (sol.cost - reference.cost).abs() / reference.cost;
         assert!(rel < 1e-6, "{label}: {} vs chordal start {}", sol.cost, reference.cost);
-        let bound = sol.relaxation_bound.unwrap();
+        let bound = sol.relaxation_value.unwrap();
         assert!((bound - sol.cost).abs() < 1e-6 * sol.cost, "{label}: bound {bound}");
         let sdp = sdp_optimum(&q, d);
         let rel = (sdp - sol.cost).abs() / sol.cost;
@@ -480,77 +480,110 @@ fn random_orthogonal(r: usize, g: &mut impl Rng) -> DMatrix<f64> {
     random_stiefel(r, r, g)
 }
 
-fn random_lifted<const D: usize, const R: usize>(g: &mut impl Rng) -> LiftedPose<D, R> {
-    let t = DVector::from_fn(R, |_, _| g.random_range(-3.0..3.0));
-    LiftedPose::<D, R>::new(&random_stiefel(R, D, g), &t).unwrap()
+/// The polar retraction along tangent blocks, `(Y_i + t V_i)(I + t² V_iᵀV_i)^{-1/2}` (closed
+/// form, written independently of the crate's; nalgebra's 3 × 3 SVD is only accurate to
+/// ~1e-11, too coarse for second differences).
+fn retract(blocks: &[DMatrix<f64>], v: &[DMatrix<f64>], t: f64) -> Vec<DMatrix<f64>> {
+    blocks
+        .iter()
+        .zip(v)
+        .map(|(y, v)| {
+            let d = y.ncols();
+            let e =
+                (DMatrix::<f64>::identity(d, d) + v.transpose() * v * (t * t)).symmetric_eigen();
+            let inv_sqrt = e.eigenvalues.map(|x| 1.0 / x.sqrt());
+            (y + v * t)
+                * &e.eigenvectors
+                * DMatrix::from_diagonal(&inv_sqrt)
+                * e.eigenvectors.transpose()
+        })
+        .collect()
 }
 
-/// (b): the Jacobians of the lifted chordal term against central differences of the Cayley
-/// retraction, the retraction staying on `O(R)`, and `local` inverting it.
-fn check_lifted<const D: usize, const R: usize>(seed: u64) {
-    let mut g = rng(seed);
-    let (ki, kj) = (Key::<LiftedPose<D, R>>::new(b'y', 0), Key::<LiftedPose<D, R>>::new(b'y', 1));
-    for _ in 0..8 {
-        let (a, b) = (random_lifted::<D, R>(&mut g), random_lifted::<D, R>(&mut g));
-        let edge = if D == 2 {
-            let z = Se2::exp(&nalgebra::Vector3::from_fn(|_, _| g.random_range(-2.0..2.0)));
-            edge2(0, 1, &z, 2.5, 0.7)
-        } else {
-            let z = Se3::exp(&Vector6::from_fn(|_, _| g.random_range(-2.0..2.0)));
-            edge3(0, 1, &z, 2.5, 0.7)
-        };
-        let mut v = Values::new();
-        v.insert(ki, a.clone()).unwrap();
-        v.insert(kj, b).unwrap();
-        let f = SeSyncFactor::new(ki, kj, edge).unwrap();
-        assert_eq!(f.residual_dim(), R * D + R);
-        check_factor_jacobians(&f, &v, 1e-6, 1e-6).unwrap_or_else(|e| panic!("D {D} R {R}: {e}"));
-
-        let delta: Vec<f64> =
-            (0..<LiftedPose<D, R> as Variable>::DIM).map(|_| g.random_range(-0.5..0.5)).collect();
-        let moved = a.retract_slice(&delta);
-        let u = moved.frame();
-        let orth = (u.transpose() * u - nalgebra::SMatrix::<f64, R, R>::identity()).norm();
-        assert!(orth < 1e-12, "D {D} R {R}: ‖UᵀU − I‖ = {orth}");
-        let mut back = vec![0.0; delta.len()];
-        a.local_slice(&moved, &mut back);
-        let err = delta.iter().zip(&back).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
-        assert!(err < 1e-10, "D {D} R {R}: local(retract(δ)) − δ = {err}");
-        assert_eq!(a.retract_slice(&vec![0.0; delta.len()]), a);
-    }
+fn inner(a: &[DMatrix<f64>], b: &[DMatrix<f64>]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x.dot(y)).sum()
 }
 
+/// A random tangent vector at `blocks`: `Ẏ_i − Y_i sym(Y_iᵀ Ẏ_i)`.
+fn random_tangent(blocks: &[DMatrix<f64>], g: &mut impl Rng) -> Vec<DMatrix<f64>> {
+    blocks
+        .iter()
+        .map(|y| {
+            let m = DMatrix::from_fn(y.nrows(), y.ncols(), |_, _| g.random_range(-1.0..1.0));
+            let s = y.transpose() * &m;
+            &m - y * (&s + s.transpose()) * 0.5
+        })
+        .collect()
+}
+
+/// (b): the Riemannian gradient and Hessian of `f(Y) = tr(Q̃ YᵀY)` against finite differences
+/// of `f` along a (second-order) polar retraction, at random points of `St(d, r)ⁿ`.
 #[test]
-fn lifted_factor_jacobians_and_retraction() {
-    check_lifted::<2, 3>(11);
-    check_lifted::<2, 5>(12);
-    check_lifted::<3, 4>(13);
-    check_lifted::<3, 6>(14);
-    // Rank d: the Cayley chart on SO(d) × ℝᵈ, the same residual as SE(d).
-    check_lifted::<2, 2>(15);
-    check_lifted::<3, 3>(16);
-}
-
-/// A pose lifted as `([R; 0], [t; 0])` has the SE(d) residual padded with zeros, so the
-/// lifted objective extends F.
-#[test]
-fn lifted_objective_extends_the_rank_d_objective() {
-    let (p, _) = graph3(12, 0.3, 21);
-    let s = solve(&p, &SeSyncOptions::default()).unwrap();
-    let key = |i: usize| Key::<LiftedPose<3, 5>>::new(b'y', i as u32);
-    let mut v = Values::new();
-    for (i, (r, t)) in s.rotations.iter().zip(&s.translations).enumerate() {
-        let y = r.clone().resize_vertically(5, 0.0);
-        let t = t.clone().resize_vertically(5, 0.0);
-        v.insert(key(i), LiftedPose::<3, 5>::new(&y, &t).unwrap()).unwrap();
+fn riemannian_gradient_and_hessian_match_finite_differences() {
+    let mut g = rng(41);
+    for p in [graph2(12, 0.5, 5), graph3(8, 0.5, 6).0] {
+        let d = p.dimension();
+        for r in [d, d + 1, d + 3] {
+            let y: Vec<DMatrix<f64>> =
+                (0..p.num_poses()).map(|_| random_stiefel(r, d, &mut g)).collect();
+            let f0 = rotation_objective(&p, &y).unwrap();
+            let grad = riemannian_gradient(&p, &y).unwrap();
+            // Tangent: Y_iᵀ grad_i is skew.
+            for (yi, gi) in y.iter().zip(&grad) {
+                let s = yi.transpose() * gi;
+                assert!((&s + s.transpose()).norm() < 1e-9 * gi.norm().max(1.0));
+            }
+            let (u, v) = (random_tangent(&y, &mut g), random_tangent(&y, &mut g));
+            let f = |t: f64| rotation_objective(&p, &retract(&y, &v, t)).unwrap();
+            let h = 1e-4;
+            // ⟨grad, V⟩ by central differences (error O(h²)).
+            let slope = (f(h) - f(-h)) / (2.0 * h);
+            let expected = inner(&grad, &v);
+            assert!((slope - expected).abs() < 1e-6 * f0, "d {d} r {r}: {slope} vs {expected}");
+            // ⟨V, Hess V⟩ = d²/dt² f(R(tV)) at 0 for a second-order retraction.
+            let hv = riemannian_hessian(&p, &y, &v).unwrap();
+            let curvature = (f(h) + f(-h) - 2.0 * f0) / (h * h);
+            let expected = inner(&v, &hv);
+            assert!(
+                (curvature - expected).abs() < 1e-5 * (f0 + expected.abs()),
+                "d {d} r {r}: {curvature} vs {expected}"
+            );
+            // Symmetric, and tangent.
+            let hu = riemannian_hessian(&p, &y, &u).unwrap();
+            let (a, b) = (inner(&u, &hv), inner(&hu, &v));
+            assert!((a - b).abs() < 1e-10 * (a.abs() + b.abs() + 1.0), "{a} vs {b}");
+            for (yi, hi) in y.iter().zip(&hv) {
+                let s = yi.transpose() * hi;
+                assert!((&s + s.transpose()).norm() < 1e-9 * hi.norm().max(1.0));
+            }
+            // The Hessian is the derivative of the gradient (projected back to the tangent
+            // space at Y).
+            let (gp, gm) = (
+                riemannian_gradient(&p, &retract(&y, &v, h)).unwrap(),
+                riemannian_gradient(&p, &retract(&y, &v, -h)).unwrap(),
+            );
+            let fd: Vec<DMatrix<f64>> =
+                gp.iter().zip(&gm).map(|(a, b)| (a - b) / (2.0 * h)).collect();
+            let fd_h = riemannian_hessian(&p, &y, &v).unwrap();
+            let fd_tangent: Vec<DMatrix<f64>> = y
+                .iter()
+                .zip(&fd)
+                .map(|(yi, m)| {
+                    let s = yi.transpose() * m;
+                    m - yi * (&s + s.transpose()) * 0.5
+                })
+                .collect();
+            let err: f64 =
+                fd_tangent.iter().zip(&fd_h).map(|(a, b)| (a - b).norm_squared()).sum::<f64>();
+            let scale: f64 = fd_h.iter().map(|b| b.norm_squared()).sum::<f64>();
+            assert!(
+                err.sqrt() < 1e-5 * scale.sqrt(),
+                "d {d} r {r}: {} vs {}",
+                err.sqrt(),
+                scale.sqrt()
+            );
+        }
     }
-    let mut lifted = 0.0;
-    for e in p.edges() {
-        let f = SeSyncFactor::new(key(e.i), key(e.j), e.clone()).unwrap();
-        let lin = slam_core::graph::Linearization::of(&f, &v).unwrap();
-        lifted += 0.5 * f.noise_model().squared_norm(lin.residual.as_view());
-    }
-    assert!((lifted - s.cost).abs() < 1e-12 * s.cost, "{lifted} vs {}", s.cost);
 }
 
 /// (b): `f(Y⁺(α)) = f(Y) + α² λ_min + O(α⁴)` along the escape direction of a rejected
@@ -631,6 +664,38 @@ fn rounding_preserves_a_rank_d_solution() {
     }
 }
 
+/// A rank-`d` refinement cut short by LM's iteration limit is finished by the trust-region
+/// polish: the same certified optimum, now exactly stationary.
+#[test]
+fn unconverged_refinement_is_polished_to_the_optimum() {
+    let p = graph2(30, 0.3, 9);
+    let reference = solve(&p, &SeSyncOptions::default()).unwrap();
+    let mut options = SeSyncOptions::default();
+    options.optimizer.max_iterations = 2;
+    let s = solve(&p, &options).unwrap();
+    assert!(s.certificate.certified && s.staircase.len() == 1);
+    assert!(s.iterations > 2, "no polish: {} iterations", s.iterations);
+    assert!(
+        (s.cost - reference.cost).abs() < 1e-8 * reference.cost,
+        "{} vs {}",
+        s.cost,
+        reference.cost
+    );
+    let g: f64 =
+        riemannian_gradient(&p, &s.rotations).unwrap().iter().map(|b| b.norm_squared()).sum();
+    let g0: f64 = riemannian_gradient(&p, &reference.rotations)
+        .unwrap()
+        .iter()
+        .map(|b| b.norm_squared())
+        .sum();
+    assert!(
+        g.sqrt() < 1e-8 && g.sqrt() <= g0.sqrt(),
+        "‖grad‖ {} (LM alone {})",
+        g.sqrt(),
+        g0.sqrt()
+    );
+}
+
 #[test]
 fn odometry_and_given_initialisations() {
     let (p, truth) = graph3(20, 0.0, 1);
@@ -657,8 +722,14 @@ fn odometry_and_given_initialisations() {
 fn bad_staircase_input_is_an_error() {
     use pgo_core::sesync::SeSyncError;
     let (p, _) = graph3(6, 0.1, 1);
-    let too_high = SeSyncOptions { max_rank_increase: MAX_RANK, ..SeSyncOptions::default() };
-    assert!(matches!(solve(&p, &too_high), Err(SeSyncError::InvalidOptions(_))));
+    for tr in [
+        TrustRegionOptions { max_iterations: 0, ..TrustRegionOptions::default() },
+        TrustRegionOptions { max_inner_iterations: 0, ..TrustRegionOptions::default() },
+        TrustRegionOptions { gradient_tolerance: f64::NAN, ..TrustRegionOptions::default() },
+    ] {
+        let o = SeSyncOptions { trust_region: tr, ..SeSyncOptions::default() };
+        assert!(matches!(solve(&p, &o), Err(SeSyncError::InvalidOptions(_))));
+    }
     for step in [0.0, 2.0, f64::NAN] {
         let o = SeSyncOptions { escape_min_step: step, ..SeSyncOptions::default() };
         assert!(matches!(solve(&p, &o), Err(SeSyncError::InvalidOptions(_))));
@@ -678,9 +749,10 @@ fn bad_staircase_input_is_an_error() {
     assert!(escape_point(&[id.clone(), id.clone()], &[0.0; 5], 1.0).is_err());
     assert!(certify(&p, &vec![DMatrix::identity(3, 2); 6], &SeSyncOptions::default()).is_err());
     assert!(rotation_objective(&p, &vec![id; 5]).is_err());
-    assert!(LiftedPose::<3, 4>::new(&DMatrix::zeros(4, 3), &DVector::zeros(4)).is_err());
-    assert!(LiftedPose::<3, 4>::new(&DMatrix::identity(3, 3), &DVector::zeros(4)).is_err());
-    let (i, j) = (Key::<LiftedPose<3, 4>>::new(b'y', 0), Key::<LiftedPose<3, 4>>::new(b'y', 1));
+    let blocks = vec![DMatrix::<f64>::identity(4, 3); 6];
+    assert!(riemannian_hessian(&p, &blocks, &vec![DMatrix::zeros(3, 3); 6]).is_err());
+    assert!(riemannian_gradient(&p, &vec![DMatrix::zeros(3, 3); 5]).is_err());
+    let (i, j) = (Key::<Se3>::new(b'y', 0), Key::<Se3>::new(b'y', 1));
     let planar = edge2(0, 1, &Se2::identity(), 1.0, 1.0);
     assert!(SeSyncFactor::new(i, j, planar).is_err());
 }

@@ -157,10 +157,39 @@ pub(crate) fn certify(
 }
 
 /// `x ↦ (S + σI)⁻¹ x`: the rotation block of `C(σ)⁻¹ [0; x]` (Schur complement).
-struct ShiftInvert {
+pub(crate) struct ShiftInvert {
     llt: Llt<usize, f64>,
     translations: usize,
     dim: usize,
+}
+
+impl ShiftInvert {
+    /// `(Q̃ − Λ + σI)⁻¹` (`lambda` the `d × d` blocks of `Λ`), or `None` if `Q̃ − Λ + σI` is
+    /// not positive definite.
+    pub(crate) fn new(
+        q: &ReducedQ,
+        lambda: &[DMatrix<f64>],
+        sigma: f64,
+    ) -> Result<Option<Self>, SeSyncError> {
+        Ok(shifted_factor(q, lambda, sigma)?.map(|llt| Self {
+            llt,
+            translations: q.n - 1,
+            dim: q.d * q.n,
+        }))
+    }
+
+    /// The operator applied to every column of `x` (`dn × r`) with one batched solve.
+    pub(crate) fn apply_columns(&self, x: &DMatrix<f64>) -> DMatrix<f64> {
+        let (m, r) = (self.translations, x.ncols());
+        let mut rhs = faer::Mat::<f64>::zeros(m + self.dim, r);
+        for k in 0..r {
+            for i in 0..self.dim {
+                rhs[(m + i, k)] = x[(i, k)];
+            }
+        }
+        self.llt.solve_in_place(rhs.as_mut());
+        DMatrix::from_fn(self.dim, r, |i, k| rhs[(m + i, k)])
+    }
 }
 
 impl SymmetricOperator for ShiftInvert {

@@ -380,6 +380,34 @@ impl ReducedQ {
         y.iter_mut().zip(&z).for_each(|(a, b)| *a -= b);
     }
 
+    /// `Q̃ X` for the columns of `x` (`dn × r`), with one batched solve of `L_a`.
+    pub(crate) fn apply_columns(&self, x: &DMatrix<f64>) -> DMatrix<f64> {
+        let (dn, r) = x.shape();
+        let m = self.n - 1;
+        let mut out = DMatrix::zeros(dn, r);
+        let mut w = faer::Mat::<f64>::zeros(m, r);
+        let mut col = vec![0.0; m];
+        for k in 0..r {
+            let xk = x.column(k);
+            let xk = xk.as_slice();
+            self.rot.mul(xk, out.column_mut(k).as_mut_slice());
+            self.v.mul(xk, &mut col);
+            for (i, v) in col.iter().enumerate() {
+                w[(i, k)] = *v;
+            }
+        }
+        self.llt.solve_in_place(w.as_mut());
+        let mut z = vec![0.0; dn];
+        for k in 0..r {
+            for (i, v) in col.iter_mut().enumerate() {
+                *v = w[(i, k)];
+            }
+            self.v.mul_transpose(&col, &mut z);
+            out.column_mut(k).iter_mut().zip(&z).for_each(|(a, b)| *a -= b);
+        }
+        out
+    }
+
     /// The optimal translations for `rotations` (pose 0 at the origin): `t_a = −L_a⁻¹ V_a x_k`
     /// per coordinate `k`, `x_k` the `k`-th rows of the rotations. For lifted `r × d` blocks
     /// the translations have `r` coordinates.

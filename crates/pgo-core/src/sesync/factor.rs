@@ -2,22 +2,17 @@
 //! Levenberg–Marquardt: one [`SeSyncFactor`] per edge with the chordal residual
 //!
 //! ```text
-//! r = [ vec(Y_j − Y_i R_ij) ; t_j − t_i − Y_i t_ij ]      (r d + r entries, vec column-major)
+//! r = [ vec(R_j − R_i R_ij) ; t_j − t_i − R_i t_ij ]      (d² + d entries, vec column-major)
 //! ```
 //!
 //! and information `diag(2κ, …, 2κ, 2τ, …, 2τ)`, so that the optimiser's cost `½ Σ rᵀΩr` is
-//! SE-Sync's `F` exactly. `Y_i` is the `r × d` rotation block of pose `i` and `t_i ∈ ℝʳ` its
-//! translation: `r = d` for [`Se2`] and [`Se3`] (`Y_i = R_i`), `r > d` for the lifted poses
-//! of the Riemannian staircase ([`LiftedPose`](super::LiftedPose), `Y_i ∈ St(d, r)`).
-//! Minimising over rotations and translations together reaches the same critical points as
-//! minimising `tr(Q̃ YᵀY)` with the translations eliminated.
+//! SE-Sync's `F` exactly. Minimising over rotations and translations together reaches the
+//! same critical points as minimising `tr(Q̃ RᵀR)` with the translations eliminated.
 //!
-//! Jacobians at `δ = 0` for a perturbation that moves the rotation block along directions
-//! `Ẏ_k` (one per rotation coordinate `ω_k`) and the translation by `t ↦ t + B v` (`B` the
-//! pose's frame: `R` for SE(d), the orthogonal completion `U = [Y, Y_⊥]` for a lifted pose):
-//! `∂r/∂ω_i,k = −[vec(Ẏ_i,k R_ij); Ẏ_i,k t_ij]`, `∂r/∂v_i = [0; −B_i]`,
-//! `∂r/∂ω_j,k = [vec(Ẏ_j,k); 0]`, `∂r/∂v_j = [0; B_j]`. For SE(d) with the right perturbation
-//! `X ⊕ δ = X Exp(δ)`, `Ẏ_k = R G_k` (`G_k` the generators of so(d)).
+//! Jacobians for the right perturbation `X ⊕ δ = X Exp(δ)` at `δ = 0`, where
+//! `R ↦ R (I + Σ ω_k G_k)` (`G_k` the generators of so(d)) and `t ↦ t + R v`:
+//! `∂r/∂ω_i,k = −[vec(R_i G_k R_ij); R_i G_k t_ij]`, `∂r/∂v_i = [0; −R_i]`,
+//! `∂r/∂ω_j,k = [vec(R_j G_k); 0]`, `∂r/∂v_j = [0; R_j]`.
 
 use nalgebra::{DMatrix, DMatrixViewMut, DVector, DVectorViewMut, SMatrix, SVector, Vector3};
 use slam_core::graph::{Factor, Key, KeyId, NoiseModel, RobustKernel, Values, Variable};
@@ -26,8 +21,7 @@ use slam_core::{FactorError, Se2, Se3, So3};
 use super::SeSyncError;
 use super::data::SeSyncEdge;
 
-/// The SE-Sync term of one edge between two poses of type `G` ([`Se2`], [`Se3`] or a
-/// [`LiftedPose`](super::LiftedPose)).
+/// The SE-Sync term of one edge between two poses of type `G` ([`Se2`] or [`Se3`]).
 #[derive(Clone, Debug)]
 pub struct SeSyncFactor<G> {
     keys: [KeyId; 2],
@@ -44,7 +38,7 @@ impl<G: ChordalPose> SeSyncFactor<G> {
     /// [`SeSyncError::InvalidEdge`] if the edge's measurement is not of the pose type's
     /// dimension or its weights do not give a valid noise model (non-positive or non-finite).
     pub fn new(i: Key<G>, j: Key<G>, edge: SeSyncEdge) -> Result<Self, SeSyncError> {
-        let (d, r) = (G::DIMENSION, G::RANK);
+        let d = G::DIMENSION;
         let bad = |why: String| SeSyncError::InvalidEdge { edge: 0, why };
         if edge.rotation.shape() != (d, d) || edge.translation.len() != d {
             return Err(bad(format!(
@@ -53,69 +47,63 @@ impl<G: ChordalPose> SeSyncFactor<G> {
             )));
         }
         let mut info = DMatrix::zeros(G::RESIDUAL_DIM, G::RESIDUAL_DIM);
-        for a in 0..r * d {
+        for a in 0..d * d {
             info[(a, a)] = 2.0 * edge.kappa;
         }
-        for a in 0..r {
-            info[(r * d + a, r * d + a)] = 2.0 * edge.tau;
+        for a in 0..d {
+            info[(d * d + a, d * d + a)] = 2.0 * edge.tau;
         }
         let noise = NoiseModel::from_information(info).map_err(|e| bad(e.to_string()))?;
         Ok(Self { keys: [i.id(), j.id()], edge, noise, _pose: std::marker::PhantomData })
     }
 }
 
-/// One pose's part of the chordal term: its rotation block `Y` (`R × D`), translation, frame
-/// `B` (the translation perturbs as `t + B v`) and the rotation directions `Ẏ_k`.
-pub(crate) struct ChordalBlock<'a, const R: usize, const D: usize> {
-    pub(crate) y: &'a SMatrix<f64, R, D>,
-    pub(crate) t: &'a SVector<f64, R>,
-    pub(crate) frame: &'a SMatrix<f64, R, R>,
-    pub(crate) directions: &'a [SMatrix<f64, R, D>],
-}
-
-/// Residual and Jacobians of the chordal term between blocks `i` and `j`. The rotation
-/// coordinates sit at `rot_start..` and the translation ones at `trans_start..` of the pose
-/// type's tangent.
-pub(crate) fn chordal<const R: usize, const D: usize>(
-    i: &ChordalBlock<'_, R, D>,
-    j: &ChordalBlock<'_, R, D>,
+/// Residual and Jacobians of the chordal term for `D`-dimensional rotations. `rot_cols[k]` and
+/// `trans_cols[a]` are the tangent indices of `ω_k` and `v_a` in the pose type's tangent.
+#[allow(clippy::too_many_arguments)]
+fn chordal<const D: usize>(
+    ri: &SMatrix<f64, D, D>,
+    ti: &SVector<f64, D>,
+    rj: &SMatrix<f64, D, D>,
+    tj: &SVector<f64, D>,
     edge: &SeSyncEdge,
-    (rot_start, trans_start): (usize, usize),
+    generators: &[SMatrix<f64, D, D>],
+    rot_cols: &[usize],
+    trans_cols: &[usize],
     residual: &mut DVectorViewMut<'_, f64>,
     jacobians: Option<&mut [DMatrixViewMut<'_, f64>]>,
 ) {
     let z_r = SMatrix::<f64, D, D>::from_iterator(edge.rotation.iter().copied());
     let z_t = SVector::<f64, D>::from_iterator(edge.translation.iter().copied());
-    let e_r = j.y - i.y * z_r;
-    let e_t = j.t - i.t - i.y * z_t;
+    let e_r = rj - ri * z_r;
+    let e_t = tj - ti - ri * z_t;
     for (k, v) in e_r.iter().enumerate() {
         residual[k] = *v;
     }
-    for a in 0..R {
-        residual[R * D + a] = e_t[a];
+    for a in 0..D {
+        residual[D * D + a] = e_t[a];
     }
-    let Some(jac) = jacobians else { return };
-    jac[0].fill(0.0);
-    jac[1].fill(0.0);
-    for (k, (gi, gj)) in i.directions.iter().zip(j.directions).enumerate() {
-        let col = rot_start + k;
-        let di = -(gi * z_r);
-        let dti = -(gi * z_t);
-        for (row, v) in di.iter().enumerate() {
-            jac[0][(row, col)] = *v;
+    let Some(j) = jacobians else { return };
+    j[0].fill(0.0);
+    j[1].fill(0.0);
+    for (g, &col) in generators.iter().zip(rot_cols) {
+        let di = -(ri * g * z_r);
+        let dti = -(ri * g * z_t);
+        let dj = rj * g;
+        for (k, v) in di.iter().enumerate() {
+            j[0][(k, col)] = *v;
         }
-        for a in 0..R {
-            jac[0][(R * D + a, col)] = dti[a];
+        for a in 0..D {
+            j[0][(D * D + a, col)] = dti[a];
         }
-        for (row, v) in gj.iter().enumerate() {
-            jac[1][(row, col)] = *v;
+        for (k, v) in dj.iter().enumerate() {
+            j[1][(k, col)] = *v;
         }
     }
-    for a in 0..R {
-        let col = trans_start + a;
-        for b in 0..R {
-            jac[0][(R * D + b, col)] = -i.frame[(b, a)];
-            jac[1][(R * D + b, col)] = j.frame[(b, a)];
+    for (a, &col) in trans_cols.iter().enumerate() {
+        for b in 0..D {
+            j[0][(D * D + b, col)] = -ri[(b, a)];
+            j[1][(D * D + b, col)] = rj[(b, a)];
         }
     }
 }
@@ -131,16 +119,13 @@ fn so3_generators() -> [SMatrix<f64, 3, 3>; 3] {
     g
 }
 
-/// A pose type the chordal term is defined for: SE(d) itself ([`Se2`], [`Se3`]) or a lifted
-/// pose of the staircase. It knows its rotation block, its translation, and how its tangent
-/// moves them (module documentation).
+/// A pose type the chordal term is defined for: its rotation and translation, the generators
+/// of its rotations and where their coefficients and the translation sit in its tangent.
 pub trait ChordalPose: Variable {
-    /// `d`, the dimension of the measurements (columns of the rotation block).
+    /// `d`, the dimension of rotations and translations.
     const DIMENSION: usize;
-    /// `r`, the rows of the rotation block and the length of the translation (`d` for SE(d)).
-    const RANK: usize;
-    /// `r d + r`, the residual length.
-    const RESIDUAL_DIM: usize = Self::RANK * Self::DIMENSION + Self::RANK;
+    /// `d² + d`, the residual length.
+    const RESIDUAL_DIM: usize = Self::DIMENSION * Self::DIMENSION + Self::DIMENSION;
     /// The chordal residual and Jacobians of the edge `xi → xj` (see the module docs).
     #[doc(hidden)]
     fn chordal_term(
@@ -150,8 +135,8 @@ pub trait ChordalPose: Variable {
         residual: &mut DVectorViewMut<'_, f64>,
         jacobians: Option<&mut [DMatrixViewMut<'_, f64>]>,
     );
-    /// The pose with rotation block nearest to `rotation` (`r × d`; projected to SO(d) or to
-    /// the Stiefel manifold) and translation `translation` (length `r`).
+    /// The pose with the rotation nearest to `rotation` (`d × d`) and translation
+    /// `translation` (length `d`).
     ///
     /// # Errors
     ///
@@ -160,21 +145,21 @@ pub trait ChordalPose: Variable {
         rotation: &DMatrix<f64>,
         translation: &DVector<f64>,
     ) -> Result<Self, SeSyncError>;
-    /// The rotation block `Y` (`r × d`, orthonormal columns).
+    /// The rotation as a `d × d` matrix.
     fn rotation_block(&self) -> DMatrix<f64>;
-    /// The translation (length `r`).
+    /// The translation.
     fn translation_block(&self) -> DVector<f64>;
 }
 
 /// Checks the shapes given to [`ChordalPose::from_blocks`].
-pub(crate) fn check_blocks(
+fn check_blocks(
     rotation: &DMatrix<f64>,
     translation: &DVector<f64>,
-    (r, d): (usize, usize),
+    d: usize,
 ) -> Result<(), SeSyncError> {
-    if rotation.shape() != (r, d) || translation.len() != r {
+    if rotation.shape() != (d, d) || translation.len() != d {
         return Err(SeSyncError::InvalidProblem(format!(
-            "a pose of rank {r} needs a {r} × {d} rotation block and {r} translations, not {} × {} \
+            "a {d}-dimensional pose needs a {d} × {d} rotation and {d} translations, not {} × {} \
              and {}",
             rotation.nrows(),
             rotation.ncols(),
@@ -189,7 +174,6 @@ pub(crate) fn check_blocks(
 
 impl ChordalPose for Se3 {
     const DIMENSION: usize = 3;
-    const RANK: usize = 3;
     fn chordal_term(
         xi: &Self,
         xj: &Self,
@@ -197,14 +181,15 @@ impl ChordalPose for Se3 {
         residual: &mut DVectorViewMut<'_, f64>,
         jacobians: Option<&mut [DMatrixViewMut<'_, f64>]>,
     ) {
-        let g = so3_generators();
-        let (ri, rj) = (xi.rotation().matrix(), xj.rotation().matrix());
-        let (di, dj) = (g.map(|g| ri * g), g.map(|g| rj * g));
-        chordal::<3, 3>(
-            &ChordalBlock { y: ri, t: xi.translation(), frame: ri, directions: &di },
-            &ChordalBlock { y: rj, t: xj.translation(), frame: rj, directions: &dj },
+        chordal::<3>(
+            xi.rotation().matrix(),
+            xi.translation(),
+            xj.rotation().matrix(),
+            xj.translation(),
             edge,
-            (0, 3),
+            &so3_generators(),
+            &[0, 1, 2],
+            &[3, 4, 5],
             residual,
             jacobians,
         );
@@ -213,7 +198,7 @@ impl ChordalPose for Se3 {
         rotation: &DMatrix<f64>,
         translation: &DVector<f64>,
     ) -> Result<Self, SeSyncError> {
-        check_blocks(rotation, translation, (3, 3))?;
+        check_blocks(rotation, translation, 3)?;
         let m = nalgebra::Matrix3::from_iterator(rotation.iter().copied());
         let so3 = So3::from_matrix_orthonormalized(&m)
             .map_err(|e| SeSyncError::InvalidProblem(e.to_string()))?;
@@ -229,7 +214,6 @@ impl ChordalPose for Se3 {
 
 impl ChordalPose for Se2 {
     const DIMENSION: usize = 2;
-    const RANK: usize = 2;
     fn chordal_term(
         xi: &Self,
         xj: &Self,
@@ -238,22 +222,15 @@ impl ChordalPose for Se2 {
         jacobians: Option<&mut [DMatrixViewMut<'_, f64>]>,
     ) {
         let generator = SMatrix::<f64, 2, 2>::new(0.0, -1.0, 1.0, 0.0);
-        let (ri, rj) = (xi.rotation().matrix(), xj.rotation().matrix());
-        chordal::<2, 2>(
-            &ChordalBlock {
-                y: &ri,
-                t: xi.translation(),
-                frame: &ri,
-                directions: &[ri * generator],
-            },
-            &ChordalBlock {
-                y: &rj,
-                t: xj.translation(),
-                frame: &rj,
-                directions: &[rj * generator],
-            },
+        chordal::<2>(
+            &xi.rotation().matrix(),
+            xi.translation(),
+            &xj.rotation().matrix(),
+            xj.translation(),
             edge,
-            (2, 0),
+            &[generator],
+            &[2],
+            &[0, 1],
             residual,
             jacobians,
         );
@@ -262,7 +239,7 @@ impl ChordalPose for Se2 {
         rotation: &DMatrix<f64>,
         translation: &DVector<f64>,
     ) -> Result<Self, SeSyncError> {
-        check_blocks(rotation, translation, (2, 2))?;
+        check_blocks(rotation, translation, 2)?;
         let theta =
             (rotation[(1, 0)] - rotation[(0, 1)]).atan2(rotation[(0, 0)] + rotation[(1, 1)]);
         Ok(Se2::new(translation[0], translation[1], theta))

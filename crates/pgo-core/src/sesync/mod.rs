@@ -15,27 +15,30 @@
 //! 1. **Initialisation** of the rotations ([`Initialization`]; default chordal: the
 //!    connection-Laplacian least squares with the first rotation fixed, each relaxed matrix
 //!    projected to SO(d)).
-//! 2. **Local refinement at rank `r`** (first `r = d`) of `F` over rotation blocks and
-//!    translations together with the crate's Levenberg–Marquardt ([`SeSyncFactor`]: the
-//!    optimiser's `½ Σ rᵀΩr` is `F`), converged to a relative decrease of 1e-8, then 1e-10,
-//!    then 1e-12 while the certificate fails by less than `10³ η` (a candidate short of
-//!    stationarity shows negative curvature of the order of its gradient; far more negative
-//!    curvature is a saddle, escaped at once). At `r = d` the poses are [`Se2`] / [`Se3`]; at
-//!    `r > d` they are [`LiftedPose`]s, `Y_i ∈ St(d, r)` and `t_i ∈ ℝʳ` (the same factor, the
-//!    same sparse LM, `r d − d(d+1)/2 + r` coordinates per pose).
+//! 2. **Local refinement at rank `d`** of `F` over rotations and translations together with
+//!    the crate's Levenberg–Marquardt ([`SeSyncFactor`]: the optimiser's `½ Σ rᵀΩr` is `F`)
+//!    to a relative decrease of 1e-8. If LM stopped at its iteration limit, or the certificate
+//!    fails by little (`−10³ η ≤ λ_min < −η`: a candidate short of stationarity shows negative
+//!    curvature of the order of its gradient), the candidate is polished by the Riemannian
+//!    trust-region method (module `rtr`: exact Hessian, preconditioned truncated CG, the
+//!    translations eliminated through `Q̃`) and certified again. Far more negative curvature is
+//!    a saddle or a spurious minimum, escaped at once.
 //! 3. **Certificate** ([`Certificate`], module `certificate`): `Λ` and `S = Q̃ − Λ`,
 //!    `λ_min(S)` by LOBPCG and the exact positive-definiteness test of `S + ηI` by sparse
 //!    Cholesky. At rank `d` a certified candidate is a global minimiser (up to `η`); at rank
 //!    `r > d`, `YᵀY` solves the SDP relaxation, whose value bounds `F*` from below.
 //! 4. **Saddle escape** (module `staircase`) when the certificate fails and
 //!    `r < d + max_rank_increase`: `[Y; α vᵀ]` projected to `St(d, r + 1)`, `v` the eigenvector
-//!    of `λ_min`, with backtracking on `α`; back to 2 at rank `r + 1`.
+//!    of `λ_min`, with backtracking on `α`; then the trust-region method at rank `r + 1` over
+//!    `St(d, r + 1)ⁿ` (its Hessian follows the negative curvature LM cannot see) and back to 3.
 //! 5. **Rounding** ([`round_solution`]) of a rank-`r > d` end point to SO(d) (top-`d` rows of
 //!    its SVD, reflection fixed, blocks projected), refinement at rank `d` from there, and the
 //!    certificate of the result.
 //!
 //! A level whose certificate fails at the largest rank (or whose escape finds no descent) ends
-//! the staircase: the result is then `certified: false` with its `λ_min` and eigenvector.
+//! the staircase all the same: its point is rounded (if `r > d`) and refined at rank `d`, and
+//! the result reports the certificate of that candidate, normally `certified: false` with its
+//! `λ_min` and eigenvector (and no [`SeSyncSolution::relaxation_value`]).
 //! From the chordal start every benchmark graph of `$SLAM_DATA/g2o` (crate README) is
 //! certified at rank `d`, so steps 4–5 never run there and results and times are those of the
 //! rank-`d` solver; from a random start the staircase is what reaches the optimum.
@@ -44,11 +47,12 @@ mod certificate;
 mod data;
 mod factor;
 mod init;
+mod rtr;
 mod staircase;
-mod stiefel;
 
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 use slam_core::graph::{FactorGraph, Key, Values};
+use slam_core::stages::Termination;
 use slam_core::{Se2, Se3, So3};
 use thiserror::Error;
 
@@ -56,8 +60,8 @@ pub use certificate::Certificate;
 pub use data::{SeSyncEdge, SeSyncProblem};
 pub use factor::{ChordalPose, SeSyncFactor};
 pub use init::Initialization;
-pub use staircase::{MAX_RANK, escape_point, round_solution};
-pub use stiefel::LiftedPose;
+pub use rtr::TrustRegionOptions;
+pub use staircase::{escape_point, round_solution};
 
 use crate::eigen::{EigenError, EigenOptions};
 use crate::error::PgoError;
@@ -101,23 +105,22 @@ pub enum SeSyncError {
     Refinement(#[from] PgoError),
 }
 
-/// The relative-decrease tolerance of the first refinement; [`solve`] tightens it by 100×
-/// per round, down to the optimizer's own, while the certificate fails.
-const FIRST_REFINEMENT_TOLERANCE: f64 = 1e-8;
+/// The trust-region preconditioner's shift: `σ = PRECONDITIONER_SHIFT · ‖L_ρ + Σ‖`.
+const PRECONDITIONER_SHIFT: f64 = 1e-6;
 
 /// A failed certificate with `λ_min < −SADDLE_RATIO·η` is taken as a saddle (or a spurious
 /// local minimum) to escape, not as a candidate to polish: on the benchmark graphs the
 /// rank-`d` candidates certify with `|λ_min| ≤ 1.4·10⁻³ η`, while the critical points reached
-/// from random starts (tests, README) fail with `λ_min ≈ −10⁴…−10⁵ η`.
+/// from random starts (tests, README) fail with `λ_min ≈ −10⁴…−10⁵ η`. (A misjudged case costs
+/// only time: the escape descends and the next level refines further.)
 const SADDLE_RATIO: f64 = 1e3;
 
 /// Options of [`solve`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct SeSyncOptions {
-    /// The local refinement at every rank (defaults: Levenberg–Marquardt, at most 300
-    /// iterations per round). Its relative-decrease tolerance (default 1e-12) is the tightest
-    /// one used: [`solve`] first refines to 1e-8 and tightens by 100× per round only while the
-    /// certificate fails.
+    /// The rank-`d` refinement (defaults: Levenberg–Marquardt to a relative decrease of 1e-8,
+    /// at most 300 iterations); a candidate it leaves just short of the certificate is polished
+    /// by the trust-region method.
     pub optimizer: OptimizerOptions,
     /// Relative certificate tolerance: `η = tolerance · ‖L_ρ + Σ‖` (default 1e-6).
     pub tolerance: f64,
@@ -125,10 +128,12 @@ pub struct SeSyncOptions {
     pub eigen: EigenOptions,
     /// Where the rank-`d` refinement starts (default [`Initialization::Chordal`]).
     pub initialization: Initialization,
-    /// The staircase climbs at most to rank `d + max_rank_increase` (default 5; 0 disables the
-    /// staircase, so a rank-`d` candidate that fails the certificate is returned as it is).
-    /// `d + max_rank_increase` may not exceed [`MAX_RANK`].
+    /// The staircase climbs at most to rank `d + max_rank_increase` (default 5, SE-Sync's
+    /// `r_max = 10` for 3-D; 0 disables the staircase, so a rank-`d` candidate that fails the
+    /// certificate is returned as it is).
     pub max_rank_increase: usize,
+    /// The trust-region method that polishes rank-`d` candidates and optimises above rank `d`.
+    pub trust_region: TrustRegionOptions,
     /// Smallest saddle-escape step tried, as a fraction of the first (default 1e-6; the step
     /// halves from `α₀ = 1 / max_i ‖v_i‖`, about 20 trials down to it).
     pub escape_min_step: f64,
@@ -138,7 +143,7 @@ impl Default for SeSyncOptions {
     fn default() -> Self {
         Self {
             optimizer: OptimizerOptions {
-                relative_decrease_tolerance: 1e-12,
+                relative_decrease_tolerance: 1e-8,
                 absolute_decrease_tolerance: 0.0,
                 gradient_tolerance: 1e-10,
                 max_iterations: 300,
@@ -148,6 +153,7 @@ impl Default for SeSyncOptions {
             eigen: EigenOptions { tolerance: 1e-8, block_size: 4, ..EigenOptions::default() },
             initialization: Initialization::Chordal,
             max_rank_increase: 5,
+            trust_region: TrustRegionOptions::default(),
             escape_min_step: 1e-6,
         }
     }
@@ -158,7 +164,8 @@ impl Default for SeSyncOptions {
 pub struct StaircaseLevel {
     /// The rank `r`.
     pub rank: usize,
-    /// Local-refinement iterations at this rank.
+    /// Local-refinement iterations at this rank: LM iterations (plus trust-region steps if the
+    /// candidate was polished) at rank `d`, trust-region steps above.
     pub iterations: usize,
     /// `tr(Q̃ YᵀY)` at the critical point (at rank `d`, `F` with optimal translations).
     pub cost: f64,
@@ -185,19 +192,29 @@ pub struct SeSyncSolution {
     pub translations: Vec<DVector<f64>>,
     /// The certificate of the final (rank-`d`) candidate.
     pub certificate: Certificate,
-    /// Local-refinement iterations in all: every level, plus the rank-`d` refinement after
-    /// rounding.
+    /// Local-refinement iterations in all (as [`StaircaseLevel::iterations`]): every level,
+    /// plus the rank-`d` refinement after rounding.
     pub iterations: usize,
     /// The rank of the last staircase level (`d` when the rank-`d` candidate certified).
     pub rank: usize,
     /// The levels climbed, from rank `d`.
     pub staircase: Vec<StaircaseLevel>,
-    /// The optimal value of the SDP relaxation when a level certified, a lower bound on the
-    /// optimum (equal to `cost` when the relaxation is exact and the result certified).
-    pub relaxation_bound: Option<f64>,
+    /// `f(Y) = tr(Q̃ YᵀY)` at the certified level, if one certified: the value of the SDP
+    /// relaxation `min tr(Q̃Z), Z ⪰ 0, Z_ii = I` up to the certificate's tolerance — it lies in
+    /// `[f(Y) − η d n, f(Y)]` ([`SeSyncSolution::lower_bound`]). Equal to `cost` (up to the
+    /// refinement's convergence) when the relaxation is exact.
+    pub relaxation_value: Option<f64>,
 }
 
 impl SeSyncSolution {
+    /// A rigorous lower bound on the optimum `F*` when a level certified: `f(Y) − η d n`.
+    /// (`S + ηI ⪰ 0` gives `tr(Q̃Z) = tr(SZ) + tr(Λ) ≥ −η tr(Z) + f(Y)` for every feasible `Z`,
+    /// and `tr Z = d n`.) `cost` minus this bounds the suboptimality of the result.
+    pub fn lower_bound(&self) -> Option<f64> {
+        let d = self.rotations.first()?.nrows();
+        let slack = self.certificate.tolerance * (d * self.rotations.len()) as f64;
+        self.relaxation_value.map(|v| v - slack)
+    }
     /// The solution as planar poses (for a 2-D problem).
     pub fn poses_2d(&self) -> Option<Vec<Se2>> {
         (self.rotations.first()?.nrows() == 2).then(|| {
@@ -278,6 +295,56 @@ pub fn dense_data_matrix(problem: &SeSyncProblem) -> Result<DMatrix<f64>, SeSync
     Ok((&out + out.transpose()) * 0.5)
 }
 
+/// The Riemannian gradient of the rank-`r` objective `f(Y) = tr(Q̃ YᵀY)` on `St(d, r)ⁿ` (the
+/// metric inherited from `ℝ^{r × dn}`) at blocks `Y_i` (`r × d`, orthonormal columns; rotations
+/// for `r = d`): `grad f(Y)_i = 2 ((Y Q̃)_i − Y_i Λ_i)`, `Λ_i = sym((Q̃ YᵀY)_ii)`. It vanishes
+/// exactly at the critical points (`S Yᵀ = 0`), which is what the certificate assumes.
+///
+/// # Errors
+///
+/// As [`rotation_objective`].
+pub fn riemannian_gradient(
+    problem: &SeSyncProblem,
+    blocks: &[DMatrix<f64>],
+) -> Result<Vec<DMatrix<f64>>, SeSyncError> {
+    check_blocks(problem, blocks)?;
+    let q = ReducedQ::new(problem)?;
+    let g = rtr::Geometry::new(&q, None);
+    let p = g.point(rtr::stack_transposed(blocks));
+    Ok(rtr::unstack(&g.gradient(&p), q.d))
+}
+
+/// The Riemannian Hessian of `f(Y) = tr(Q̃ YᵀY)` on `St(d, r)ⁿ` at blocks `Y_i` applied to
+/// `direction` (blocks `Ẏ_i`, first projected to the tangent space):
+/// `Hess f(Y)[Ẏ] = Proj_Y(2 Ẏ Q̃ − 2 Ẏ Λ)`, `Proj_Y(Ẏ)_i = Ẏ_i − Y_i sym(Y_iᵀ Ẏ_i)`. At a
+/// critical point `⟨Ẏ, Hess f[Ẏ]⟩ = 2 ⟨Ẏ, Ẏ S⟩`, the curvature the saddle escape uses.
+///
+/// # Errors
+///
+/// As [`rotation_objective`], and [`SeSyncError::InvalidProblem`] if `direction` does not
+/// have the shape of `blocks`.
+pub fn riemannian_hessian(
+    problem: &SeSyncProblem,
+    blocks: &[DMatrix<f64>],
+    direction: &[DMatrix<f64>],
+) -> Result<Vec<DMatrix<f64>>, SeSyncError> {
+    check_blocks(problem, blocks)?;
+    if direction.len() != blocks.len()
+        || direction
+            .iter()
+            .any(|v| v.shape() != blocks[0].shape() || v.iter().any(|x| !x.is_finite()))
+    {
+        return Err(SeSyncError::InvalidProblem(
+            "the direction must have the blocks' shape and be finite".into(),
+        ));
+    }
+    let q = ReducedQ::new(problem)?;
+    let g = rtr::Geometry::new(&q, None);
+    let p = g.point(rtr::stack_transposed(blocks));
+    let v = g.project(&p, rtr::stack_transposed(direction));
+    Ok(rtr::unstack(&g.hessian(&p, &v), q.d))
+}
+
 /// Certifies candidate rotations of `problem` (see [`Certificate`]), or lifted `r × d` blocks
 /// of a rank-`r` point (the SDP relaxation's certificate at `Z = YᵀY`).
 ///
@@ -318,8 +385,8 @@ fn check_blocks(problem: &SeSyncProblem, blocks: &[DMatrix<f64>]) -> Result<(), 
 ///
 /// [`SeSyncError::Disconnected`] for a graph whose poses are not all related to pose 0,
 /// [`SeSyncError::InvalidProblem`] for a single pose or unusable initial rotations,
-/// [`SeSyncError::InvalidOptions`] for a maximum rank above [`MAX_RANK`] or an escape step
-/// outside `(0, 1]`, [`SeSyncError::Refinement`] if the local optimiser fails, and
+/// [`SeSyncError::InvalidOptions`] for an escape step outside `(0, 1]` or trust-region
+/// options without iterations or with a negative tolerance, [`SeSyncError::Refinement`] if the local optimiser fails, and
 /// [`SeSyncError::LinearAlgebra`] / [`SeSyncError::Eigen`] for failures of the numerical
 /// kernels.
 pub fn solve(
@@ -328,10 +395,13 @@ pub fn solve(
 ) -> Result<SeSyncSolution, SeSyncError> {
     let d = problem.dimension();
     let max_rank = d.saturating_add(options.max_rank_increase);
-    if max_rank > MAX_RANK {
-        return Err(SeSyncError::InvalidOptions(format!(
-            "maximum rank {max_rank} is above the supported {MAX_RANK}"
-        )));
+    let tr = &options.trust_region;
+    if tr.max_iterations == 0
+        || tr.max_inner_iterations == 0
+        || tr.gradient_tolerance.is_nan()
+        || tr.gradient_tolerance < 0.0
+    {
+        return Err(SeSyncError::InvalidOptions(format!("trust region: {tr:?}")));
     }
     if !(options.escape_min_step > 0.0 && options.escape_min_step <= 1.0) {
         return Err(SeSyncError::InvalidOptions(format!(
@@ -340,12 +410,13 @@ pub fn solve(
         )));
     }
     let q = ReducedQ::new(problem)?;
+    let preconditioner = Preconditioner::new(&q);
     let mut blocks = init::initial_rotations(problem, &options.initialization)?;
     let initial_cost = rotation_cost(&q, &blocks);
     let mut iterations = 0;
     let mut staircase = Vec::new();
     let last = loop {
-        let (refined, its, c) = refine_and_certify(problem, &q, &blocks, options)?;
+        let (refined, its, c) = refine_and_certify(problem, &q, &blocks, options, &preconditioner)?;
         blocks = refined;
         iterations += its;
         let cost = rotation_cost(&q, &blocks);
@@ -371,12 +442,13 @@ pub fn solve(
         blocks = e.blocks;
     };
     let rank = blocks[0].nrows();
-    let relaxation_bound = if last.certified { staircase.last().map(|l| l.cost) } else { None };
+    let relaxation_value = if last.certified { staircase.last().map(|l| l.cost) } else { None };
     let (rotations, certificate) = if rank == d {
         (blocks, last)
     } else {
         let rounded = round_solution(&blocks)?;
-        let (refined, its, c) = refine_and_certify(problem, &q, &rounded, options)?;
+        let (refined, its, c) =
+            refine_and_certify(problem, &q, &rounded, options, &preconditioner)?;
         iterations += its;
         (refined, c)
     };
@@ -391,65 +463,75 @@ pub fn solve(
         iterations,
         rank,
         staircase,
-        relaxation_bound,
+        relaxation_value,
     })
 }
 
-/// Refines `blocks` at their rank and certifies the result, polishing further only if the
-/// certificate fails by little (`−SADDLE_RATIO·η ≤ λ_min < −η`): a candidate short of exact
-/// stationarity shows negative curvature of the order of its gradient, while curvature far
-/// below `−η` is a saddle or a spurious minimum, which the staircase escapes instead. Returns
-/// the refined blocks, the iterations and the certificate.
+/// Refines `blocks` at their rank and certifies the result. At rank `d`: the crate's LM over
+/// SE(d), and if the certificate then fails by little (`−SADDLE_RATIO·η ≤ λ_min < −η`: a
+/// candidate short of exact stationarity shows negative curvature of the order of its
+/// gradient) a polish by the trust-region method, whose exact Hessian converges where LM
+/// crawls; curvature far below `−η` is a saddle or a spurious minimum, left to the staircase.
+/// Above rank `d`: the trust-region method. Returns the refined blocks, the iterations (LM
+/// iterations plus trust-region steps) and the certificate.
 fn refine_and_certify(
     problem: &SeSyncProblem,
     q: &ReducedQ,
     blocks: &[DMatrix<f64>],
     options: &SeSyncOptions,
+    preconditioner: &Preconditioner<'_>,
 ) -> Result<(Vec<DMatrix<f64>>, usize, Certificate), SeSyncError> {
+    let certify =
+        |b: &[DMatrix<f64>]| certificate::certify(q, b, options.tolerance, &options.eigen);
     let mut iterations = 0;
-    let mut optimizer = options.optimizer.clone();
-    let tightest = optimizer.relative_decrease_tolerance;
-    optimizer.relative_decrease_tolerance = tightest.max(FIRST_REFINEMENT_TOLERANCE);
     let mut current = blocks.to_vec();
-    loop {
-        let (refined, its) = refine(problem, q, &current, &optimizer)?;
+    if blocks[0].nrows() == problem.dimension() {
+        let (refined, its, converged) = refine(problem, q, &current, &options.optimizer)?;
         current = refined;
         iterations += its;
-        let c = certificate::certify(q, &current, options.tolerance, &options.eigen)?;
-        let saddle = c.lambda_min < -SADDLE_RATIO * c.tolerance;
-        if c.certified || saddle || optimizer.relative_decrease_tolerance <= tightest {
+        let c = certify(&current)?;
+        if converged && (c.certified || c.lambda_min < -SADDLE_RATIO * c.tolerance) {
             return Ok((current, iterations, c));
         }
-        optimizer.relative_decrease_tolerance =
-            (optimizer.relative_decrease_tolerance * 1e-2).max(tightest);
+    }
+    let polished = rtr::minimize(q, preconditioner.get()?, &current, &options.trust_region)?;
+    let c = certify(&polished.blocks)?;
+    Ok((polished.blocks, iterations + polished.iterations, c))
+}
+
+/// The trust-region preconditioner `(Q̃ + σI)⁻¹`, factorised on first use.
+struct Preconditioner<'a> {
+    q: &'a ReducedQ,
+    factor: std::cell::OnceCell<Option<certificate::ShiftInvert>>,
+}
+
+impl<'a> Preconditioner<'a> {
+    fn new(q: &'a ReducedQ) -> Self {
+        Self { q, factor: std::cell::OnceCell::new() }
+    }
+    fn get(&self) -> Result<Option<&certificate::ShiftInvert>, SeSyncError> {
+        if self.factor.get().is_none() {
+            let zero = vec![DMatrix::zeros(self.q.d, self.q.d); self.q.n];
+            let sigma = PRECONDITIONER_SHIFT * self.q.norm_bound();
+            let _ = self.factor.set(certificate::ShiftInvert::new(self.q, &zero, sigma)?);
+        }
+        Ok(self.factor.get().and_then(Option::as_ref))
     }
 }
 
-/// Local refinement of `F` from `blocks` (`r × d`; translations optimal for them) with pose 0
-/// fixed: over SE(d) at `r = d`, over `St(d, r) × ℝʳ` per pose above.
+/// Local refinement of `F` from `rotations` (translations optimal for them) with pose 0
+/// fixed, by the crate's LM over SE(d). Returns the rotations, the iterations and whether LM
+/// converged (rather than stopping at its iteration limit).
 fn refine(
     problem: &SeSyncProblem,
     q: &ReducedQ,
-    blocks: &[DMatrix<f64>],
+    rotations: &[DMatrix<f64>],
     options: &OptimizerOptions,
-) -> Result<(Vec<DMatrix<f64>>, usize), SeSyncError> {
-    let (d, r) = (problem.dimension(), blocks.first().map_or(0, |b| b.nrows()));
-    macro_rules! lifted {
-        ($d:literal: $($r:literal)*) => {
-            match r {
-                $($r => refine_as::<LiftedPose<$d, $r>>(problem, q, blocks, options),)*
-                _ => Err(SeSyncError::InvalidOptions(format!(
-                    "rank {r} is not between {} and {MAX_RANK}", $d
-                ))),
-            }
-        };
-    }
-    match (d, r) {
-        (2, 2) => refine_as::<Se2>(problem, q, blocks, options),
-        (3, 3) => refine_as::<Se3>(problem, q, blocks, options),
-        (2, _) => lifted!(2: 3 4 5 6 7 8 9 10),
-        (3, _) => lifted!(3: 4 5 6 7 8 9 10),
-        _ => Err(SeSyncError::InvalidProblem(format!("dimension {d} is not 2 or 3"))),
+) -> Result<(Vec<DMatrix<f64>>, usize, bool), SeSyncError> {
+    match problem.dimension() {
+        2 => refine_as::<Se2>(problem, q, rotations, options),
+        3 => refine_as::<Se3>(problem, q, rotations, options),
+        d => Err(SeSyncError::InvalidProblem(format!("dimension {d} is not 2 or 3"))),
     }
 }
 
@@ -459,7 +541,7 @@ fn refine_as<G: ChordalPose>(
     q: &ReducedQ,
     blocks: &[DMatrix<f64>],
     options: &OptimizerOptions,
-) -> Result<(Vec<DMatrix<f64>>, usize), SeSyncError> {
+) -> Result<(Vec<DMatrix<f64>>, usize, bool), SeSyncError> {
     let key = |p: usize| Key::<G>::new(b'x', p as u32);
     let invalid = |e: &dyn std::fmt::Display| SeSyncError::InvalidProblem(e.to_string());
     let translations = q.translations(blocks);
@@ -480,5 +562,5 @@ fn refine_as<G: ChordalPose>(
     let out = (0..blocks.len())
         .map(|p| values.get(key(p)).map(|x| x.rotation_block()).map_err(|e| invalid(&e)))
         .collect::<Result<Vec<_>, _>>()?;
-    Ok((out, report.iterations))
+    Ok((out, report.iterations, report.termination != Termination::MaxIterations))
 }

@@ -30,10 +30,6 @@ use super::SeSyncError;
 use super::certificate::{Certificate, project_to_rotation};
 use super::data::ReducedQ;
 use super::rotation_cost;
-use super::stiefel::project_to_stiefel;
-
-/// The largest rank the staircase supports (SE-Sync's default `r_max`).
-pub const MAX_RANK: usize = 10;
 
 /// The accepted escape from a saddle.
 pub(crate) struct Escape {
@@ -182,4 +178,22 @@ pub fn round_solution(blocks: &[DMatrix<f64>]) -> Result<Vec<DMatrix<f64>>, SeSy
     }
     rotations[0] = DMatrix::identity(d, d);
     Ok(rotations)
+}
+
+/// The nearest matrix with orthonormal columns to `m` (`r × d`, `r ≥ d`) in the Frobenius norm,
+/// the polar factor `m (mᵀm)^{-1/2}` (by the symmetric eigen-decomposition of the `d × d`
+/// Gram matrix: nalgebra's 3 × 3 SVD is accurate only to ~1e-11, which would cap the
+/// trust-region method's precision); `None` if `m` is (numerically) rank-deficient or not
+/// finite.
+pub(crate) fn project_to_stiefel(m: &DMatrix<f64>) -> Option<DMatrix<f64>> {
+    if m.nrows() < m.ncols() || m.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let eig = SymmetricEigen::new(m.transpose() * m);
+    let largest = eig.eigenvalues.max();
+    if eig.eigenvalues.iter().any(|&l| l.is_nan() || l <= 1e-20 * largest) {
+        return None;
+    }
+    let inv_sqrt = eig.eigenvalues.map(|l| 1.0 / l.sqrt());
+    Some(m * &eig.eigenvectors * DMatrix::from_diagonal(&inv_sqrt) * eig.eigenvectors.transpose())
 }
