@@ -1,7 +1,7 @@
 //! SE-Sync on the benchmark graphs of `$SLAM_DATA/g2o`: every one is certified globally
 //! optimal, and the optimal costs match the values published by Rosen et al. (IJRR 2019,
 //! Tables 1–2; `../shared/datasets/README.md`) to 4 significant digits — manhattan excepted,
-//! see below.
+//! see below — at rank d, without climbing the staircase.
 
 use std::path::PathBuf;
 
@@ -52,6 +52,8 @@ fn benchmark_graphs_are_certified_at_the_published_optima() {
             s.cost, c.certified, c.lambda_min, c.tolerance
         );
         assert!(c.certified, "{name}: λ_min {} η {}", c.lambda_min, c.tolerance);
+        // Certified at rank d from the chordal start: the staircase never climbs here.
+        assert_eq!((s.rank, s.staircase.len()), (p.dimension(), 1), "{name}");
         assert!(c.lambda_min >= -c.tolerance && c.eigen_converged, "{name}");
         if name == "2d/manhattan" {
             // Certified at 6431.39 (6.431e3), 9e-5 below the published 6.432e3; Cartan-Sync's
