@@ -386,9 +386,9 @@ fn check_blocks(problem: &SeSyncProblem, blocks: &[DMatrix<f64>]) -> Result<(), 
 /// [`SeSyncError::Disconnected`] for a graph whose poses are not all related to pose 0,
 /// [`SeSyncError::InvalidProblem`] for a single pose or unusable initial rotations,
 /// [`SeSyncError::InvalidOptions`] for an escape step outside `(0, 1]` or trust-region
-/// options without iterations or with a negative tolerance, [`SeSyncError::Refinement`] if the local optimiser fails, and
-/// [`SeSyncError::LinearAlgebra`] / [`SeSyncError::Eigen`] for failures of the numerical
-/// kernels.
+/// options without iterations or with a negative tolerance, [`SeSyncError::Refinement`] if
+/// the local optimiser fails, and [`SeSyncError::LinearAlgebra`] / [`SeSyncError::Eigen`] for
+/// failures of the numerical kernels.
 pub fn solve(
     problem: &SeSyncProblem,
     options: &SeSyncOptions,
