@@ -14,10 +14,11 @@
 //! `∂r/∂ω_i,k = −[vec(R_i G_k R_ij); R_i G_k t_ij]`, `∂r/∂v_i = [0; −R_i]`,
 //! `∂r/∂ω_j,k = [vec(R_j G_k); 0]`, `∂r/∂v_j = [0; R_j]`.
 
-use nalgebra::{DMatrix, DMatrixViewMut, DVectorViewMut, SMatrix, SVector};
-use slam_core::graph::{Factor, Key, KeyId, NoiseModel, RobustKernel, Values};
-use slam_core::{FactorError, NoiseModelError, Se2, Se3};
+use nalgebra::{DMatrix, DMatrixViewMut, DVector, DVectorViewMut, SMatrix, SVector, Vector3};
+use slam_core::graph::{Factor, Key, KeyId, NoiseModel, RobustKernel, Values, Variable};
+use slam_core::{FactorError, Se2, Se3, So3};
 
+use super::SeSyncError;
 use super::data::SeSyncEdge;
 
 /// The SE-Sync term of one edge between two poses of type `G` ([`Se2`] or [`Se3`]).
@@ -29,25 +30,30 @@ pub struct SeSyncFactor<G> {
     _pose: std::marker::PhantomData<G>,
 }
 
-impl<G> SeSyncFactor<G> {
+impl<G: ChordalPose> SeSyncFactor<G> {
     /// The term of `edge` between poses `i` and `j`.
     ///
     /// # Errors
     ///
-    /// If the edge's weights do not give a valid noise model (non-positive or non-finite).
-    pub fn new(i: Key<G>, j: Key<G>, edge: SeSyncEdge) -> Result<Self, NoiseModelError>
-    where
-        G: slam_core::graph::Variable,
-    {
-        let d = edge.translation.len();
-        let mut info = DMatrix::zeros(d * d + d, d * d + d);
+    /// [`SeSyncError::InvalidEdge`] if the edge's measurement is not of the pose type's
+    /// dimension or its weights do not give a valid noise model (non-positive or non-finite).
+    pub fn new(i: Key<G>, j: Key<G>, edge: SeSyncEdge) -> Result<Self, SeSyncError> {
+        let d = G::DIMENSION;
+        let bad = |why: String| SeSyncError::InvalidEdge { edge: 0, why };
+        if edge.rotation.shape() != (d, d) || edge.translation.len() != d {
+            return Err(bad(format!(
+                "a {}-dimensional measurement for a {d}-dimensional pose",
+                edge.translation.len()
+            )));
+        }
+        let mut info = DMatrix::zeros(G::RESIDUAL_DIM, G::RESIDUAL_DIM);
         for a in 0..d * d {
             info[(a, a)] = 2.0 * edge.kappa;
         }
         for a in 0..d {
             info[(d * d + a, d * d + a)] = 2.0 * edge.tau;
         }
-        let noise = NoiseModel::from_information(info)?;
+        let noise = NoiseModel::from_information(info).map_err(|e| bad(e.to_string()))?;
         Ok(Self { keys: [i.id(), j.id()], edge, noise, _pose: std::marker::PhantomData })
     }
 }
@@ -115,9 +121,11 @@ fn so3_generators() -> [SMatrix<f64, 3, 3>; 3] {
 
 /// A pose type the chordal term is defined for: its rotation and translation, the generators
 /// of its rotations and where their coefficients and the translation sit in its tangent.
-pub trait ChordalPose: slam_core::graph::Variable {
-    /// `d² + d`.
-    const RESIDUAL_DIM: usize;
+pub trait ChordalPose: Variable {
+    /// `d`, the dimension of rotations and translations.
+    const DIMENSION: usize;
+    /// `d² + d`, the residual length.
+    const RESIDUAL_DIM: usize = Self::DIMENSION * Self::DIMENSION + Self::DIMENSION;
     /// The chordal residual and Jacobians of the edge `xi → xj` (see the module docs).
     #[doc(hidden)]
     fn chordal_term(
@@ -127,10 +135,45 @@ pub trait ChordalPose: slam_core::graph::Variable {
         residual: &mut DVectorViewMut<'_, f64>,
         jacobians: Option<&mut [DMatrixViewMut<'_, f64>]>,
     );
+    /// The pose with the rotation nearest to `rotation` (`d × d`) and translation
+    /// `translation` (length `d`).
+    ///
+    /// # Errors
+    ///
+    /// [`SeSyncError::InvalidProblem`] for wrong shapes or a degenerate or non-finite block.
+    fn from_blocks(
+        rotation: &DMatrix<f64>,
+        translation: &DVector<f64>,
+    ) -> Result<Self, SeSyncError>;
+    /// The rotation as a `d × d` matrix.
+    fn rotation_block(&self) -> DMatrix<f64>;
+    /// The translation.
+    fn translation_block(&self) -> DVector<f64>;
+}
+
+/// Checks the shapes given to [`ChordalPose::from_blocks`].
+fn check_blocks(
+    rotation: &DMatrix<f64>,
+    translation: &DVector<f64>,
+    d: usize,
+) -> Result<(), SeSyncError> {
+    if rotation.shape() != (d, d) || translation.len() != d {
+        return Err(SeSyncError::InvalidProblem(format!(
+            "a {d}-dimensional pose needs a {d} × {d} rotation and {d} translations, not {} × {} \
+             and {}",
+            rotation.nrows(),
+            rotation.ncols(),
+            translation.len()
+        )));
+    }
+    if rotation.iter().chain(translation.iter()).any(|v| !v.is_finite()) {
+        return Err(SeSyncError::InvalidProblem("a pose is not finite".into()));
+    }
+    Ok(())
 }
 
 impl ChordalPose for Se3 {
-    const RESIDUAL_DIM: usize = 12;
+    const DIMENSION: usize = 3;
     fn chordal_term(
         xi: &Self,
         xj: &Self,
@@ -151,10 +194,26 @@ impl ChordalPose for Se3 {
             jacobians,
         );
     }
+    fn from_blocks(
+        rotation: &DMatrix<f64>,
+        translation: &DVector<f64>,
+    ) -> Result<Self, SeSyncError> {
+        check_blocks(rotation, translation, 3)?;
+        let m = nalgebra::Matrix3::from_iterator(rotation.iter().copied());
+        let so3 = So3::from_matrix_orthonormalized(&m)
+            .map_err(|e| SeSyncError::InvalidProblem(e.to_string()))?;
+        Ok(Se3::new(so3, Vector3::new(translation[0], translation[1], translation[2])))
+    }
+    fn rotation_block(&self) -> DMatrix<f64> {
+        DMatrix::from_iterator(3, 3, self.rotation().matrix().iter().copied())
+    }
+    fn translation_block(&self) -> DVector<f64> {
+        DVector::from_column_slice(self.translation().as_slice())
+    }
 }
 
 impl ChordalPose for Se2 {
-    const RESIDUAL_DIM: usize = 6;
+    const DIMENSION: usize = 2;
     fn chordal_term(
         xi: &Self,
         xj: &Self,
@@ -175,6 +234,21 @@ impl ChordalPose for Se2 {
             residual,
             jacobians,
         );
+    }
+    fn from_blocks(
+        rotation: &DMatrix<f64>,
+        translation: &DVector<f64>,
+    ) -> Result<Self, SeSyncError> {
+        check_blocks(rotation, translation, 2)?;
+        let theta =
+            (rotation[(1, 0)] - rotation[(0, 1)]).atan2(rotation[(0, 0)] + rotation[(1, 1)]);
+        Ok(Se2::new(translation[0], translation[1], theta))
+    }
+    fn rotation_block(&self) -> DMatrix<f64> {
+        DMatrix::from_iterator(2, 2, self.rotation().matrix().iter().copied())
+    }
+    fn translation_block(&self) -> DVector<f64> {
+        DVector::from_column_slice(self.translation().as_slice())
     }
 }
 
