@@ -61,8 +61,11 @@ def run(cmd, env=None):
 def gen(pair, args):
     d = os.path.join(OUT, pair)
     os.makedirs(d, exist_ok=True)
-    run([PY, os.path.join(SHARED, "gen_g2o.py"), "/tmp/evo_fixture_graph.g2o", *args,
-         "--gt-tum", os.path.join(d, "ref.tum"), "--init-tum", os.path.join(d, "est.tum")])
+    # gen_g2o.py always writes a graph too; only its TUM files are kept.
+    import tempfile
+    with tempfile.TemporaryDirectory() as scratch:
+        run([PY, os.path.join(SHARED, "gen_g2o.py"), os.path.join(scratch, "graph.g2o"), *args,
+             "--gt-tum", os.path.join(d, "ref.tum"), "--init-tum", os.path.join(d, "est.tum")])
 
 
 def read_tum(path):
