@@ -52,8 +52,11 @@ fn revolution(n: usize, a0: f64, spin: Spin) -> Vec<[f64; 3]> {
 }
 
 proptest! {
+    // LOAM's unwrap compares each azimuth with the start and end ones under π/2 margins, so it
+    // needs a sweep dense enough that beams are well under π/2 apart: at least 8 points over
+    // the revolution (n = 3 puts them 0.999π apart, where the rule is ambiguous).
     #[test]
-    fn azimuth_rule_unwraps_the_seam(n in 3usize..2000, a0 in -PI..PI, clockwise in any::<bool>()) {
+    fn azimuth_rule_unwraps_the_seam(n in 8usize..2000, a0 in -PI..PI, clockwise in any::<bool>()) {
         let spin = if clockwise { Spin::Clockwise } else { Spin::CounterClockwise };
         let points = revolution(n, a0, spin);
         let rule = TimeSynthesis::Azimuth { start: START, period: TimeDelta::from_nanos(100_000_000), spin };
