@@ -2,6 +2,7 @@
 #![warn(missing_docs)]
 
 pub mod error;
+pub mod event;
 pub mod graph;
 pub mod lie;
 pub mod sensor;
@@ -12,12 +13,16 @@ pub mod trajectory;
 pub use error::{
     DataError, FactorError, LieError, NoiseModelError, RobustKernelError, TimeError, ValuesError,
 };
+pub use event::{DetectionSet, PositionFix, ScanEvent, SensorEvent};
 pub use graph::{Factor, FactorGraph, Key, KeyId, NoiseModel, RobustKernel, Values, Variable};
 pub use lie::{LieGroup, NavState, Se2, Se3, So2, So3};
 pub use sensor::{
     Detection, ImuBias, ImuSample, Measurement, TimedPoint, TimedScan, WheelOdometry,
 };
-pub use stages::{GraphOptimizer, MotionModel, MultiTargetFilter, Preintegrator, ScanRegistration};
+pub use stages::{
+    GraphOptimizer, LaserOdometry, LoopCloser, LoopClosure, MotionModel, MultiTargetFilter,
+    OdometryUpdate, Preintegrator, ScanRegistration,
+};
 pub use time::{TimeDelta, Timestamp};
 pub use trajectory::{StampedPose, Trajectory};
 

@@ -159,3 +159,87 @@ pub trait GraphOptimizer {
         values: &mut Values,
     ) -> Result<OptimizationSummary, Self::Error>;
 }
+
+/// What a laser-odometry front end made of one scan.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OdometryUpdate<P> {
+    /// The sensor pose at the scan's stamp in the odometry's own world frame (the frame of the
+    /// first scan, moved by every [`LaserOdometry::correct`]).
+    pub world_from_sensor: P,
+    /// The registration that produced it (source: the scan, target: the local map); `None`
+    /// for the first scan, or when the front end fell back to the motion guess, in which case
+    /// `fallback_reason` says why.
+    pub registration: Option<Registration<P>>,
+    /// Why the registration was not used, when it was not (too few points, degenerate, ...).
+    pub fallback_reason: Option<String>,
+    /// Whether the scan became a keyframe (the front end's keyframe rule).
+    pub keyframe: bool,
+}
+
+/// A laser-odometry front end (the paper's LLOA): registers each (deskewed) scan against its
+/// local map, decides keyframes and keeps the map.
+pub trait LaserOdometry {
+    /// Why a scan could not be processed at all (non-finite input, ...). A scan that merely
+    /// fails to register is not an error: the update says so.
+    type Error: StageError;
+    /// The point type.
+    type Point;
+    /// The pose type.
+    type Pose;
+    /// Processes one scan (points in the sensor frame at `stamp`). `motion_guess` is the
+    /// predicted `previous_sensor_from_sensor` since the previous scan (from wheel odometry or
+    /// IMU); `None` lets the front end use its own prediction (constant velocity).
+    fn process(
+        &mut self,
+        stamp: Timestamp,
+        points: &[Self::Point],
+        motion_guess: Option<&Self::Pose>,
+    ) -> Result<OdometryUpdate<Self::Pose>, Self::Error>;
+    /// Applies a back-end correction: `corrected_from_world` maps the front end's world frame
+    /// to the corrected one (the pose of the latest keyframe after optimisation, times its
+    /// pose before). The local map and the current pose move with it.
+    fn correct(&mut self, corrected_from_world: &Self::Pose);
+}
+
+/// A verified loop closure between two keyframes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LoopClosure<P> {
+    /// The keyframe that closed the loop (the newer one).
+    pub query: u64,
+    /// The keyframe (or the submap anchored at it) that it matched.
+    pub matched: u64,
+    /// The measured relative pose, `matched_from_query` (sensor frames).
+    pub matched_from_query: P,
+    /// Information of the measurement in the pose's tangent space.
+    pub information: DMatrix<f64>,
+    /// The matcher's score (implementation-defined scale, documented there; higher is better).
+    pub score: f64,
+}
+
+/// Loop-closure detection and verification over keyframes.
+pub trait LoopCloser {
+    /// Why a keyframe could not be added or searched.
+    type Error: StageError;
+    /// The point type.
+    type Point;
+    /// The pose type.
+    type Pose;
+    /// Adds a keyframe with its points (sensor frame) and current pose estimate.
+    fn add_keyframe(
+        &mut self,
+        id: u64,
+        stamp: Timestamp,
+        points: &[Self::Point],
+        world_from_sensor: &Self::Pose,
+    ) -> Result<(), Self::Error>;
+    /// Replaces the pose estimates of keyframes (after an optimisation).
+    fn update_poses(&mut self, poses: &[(u64, Self::Pose)]);
+    /// Searches for closures of keyframe `query` against older keyframes. `uncertainty` is the
+    /// covariance of the query's pose relative to the rest of the map (in the pose's tangent
+    /// space), which bounds the search; `None` lets the implementation use its default window.
+    fn detect(
+        &mut self,
+        query: u64,
+        uncertainty: Option<&DMatrix<f64>>,
+    ) -> Result<Vec<LoopClosure<Self::Pose>>, Self::Error>;
+}
