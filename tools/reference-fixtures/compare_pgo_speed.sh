@@ -2,9 +2,11 @@
 # Side-by-side speed of pgo-core and GTSAM 4.3 LM on the g2o benchmarks, in one session on one
 # machine (timings are only comparable within a run: the machines are shared).
 #
-# Both run to GTSAM's stopping rule (relative and absolute error decrease 1e-5, at most 100
-# iterations: GTSAM's defaults, which pgo_gtsam.py uses; the bench's `gtsam_stopping` entry);
-# the last column is pgo-core with its own, tighter defaults (relative 1e-7).
+# Both run GTSAM's Levenberg-Marquardt: its stopping rule (relative and absolute error decrease
+# 1e-5, at most 100 iterations) and its lambda schedule (1e-5, divided or multiplied by 10):
+# GTSAM's defaults, which pgo_gtsam.py uses, and pgo-core's `OptimizerOptions::gtsam()` (the
+# bench's `gtsam_stopping` entry), so both take the same iterations to the same cost; the last
+# column is pgo-core with its own defaults (Nielsen's damping, relative decrease 1e-7).
 #
 # usage (from the repository root):
 #   bash tools/reference-fixtures/compare_pgo_speed.sh [RUNS]

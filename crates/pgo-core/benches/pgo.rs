@@ -3,9 +3,9 @@
 //! One measurement run. For each file it re-runs itself as a child process (`--file PATH`) so
 //! that the child's peak resident memory (`VmHWM`) belongs to that file alone; the child parses
 //! the file, builds the problem, times `Optimizer::run` (Levenberg–Marquardt, default options,
-//! the file's own initial guess or the odometry/spanning-tree guess), then again with GTSAM's
-//! stopping rule (`gtsam_stopping`: relative and absolute decrease 1e-5, as `pgo_gtsam.py`
-//! runs GTSAM), then SE-Sync's certified solve (`sesync`: its optimum, the certificate and
+//! the file's own initial guess or the odometry/spanning-tree guess), then again as GTSAM's LM
+//! (`gtsam_stopping`: `OptimizerOptions::gtsam()`, GTSAM's stopping rule and λ schedule, as
+//! `pgo_gtsam.py` runs GTSAM), then SE-Sync's certified solve (`sesync`: its optimum, the certificate and
 //! the time; `null` for graphs with landmarks), and prints one JSON line.
 //! With `--json` the parent prints `{"files": [...]}` as its last line.
 
@@ -46,16 +46,11 @@ fn guess_name(g: &pgo_core::g2o::InitialGuess) -> &'static str {
     }
 }
 
-/// GTSAM's default stopping rule (`LevenbergMarquardtParams`: relative and absolute error
-/// decrease 1e-5, 100 iterations), which `pgo_gtsam.py` uses: the side-by-side speed comparison
-/// runs both optimisers to the same rule.
+/// GTSAM's LM (`OptimizerOptions::gtsam`: its stopping rule, 1e-5 relative and absolute
+/// decrease, and its λ schedule), as `pgo_gtsam.py` runs GTSAM: the side-by-side speed
+/// comparison runs the same algorithm in both.
 fn gtsam_stopping() -> OptimizerOptions {
-    OptimizerOptions {
-        relative_decrease_tolerance: 1e-5,
-        absolute_decrease_tolerance: 1e-5,
-        max_iterations: 100,
-        ..OptimizerOptions::default()
-    }
+    OptimizerOptions::gtsam()
 }
 
 fn run_file(path: &Path) -> Result<String, String> {

@@ -15,6 +15,6 @@ pub use error::PgoError;
 pub use factors::{BetweenFactor, PointObservationFactor, PriorFactor, RangeBearingFactor};
 pub use problem::Problem;
 pub use solver::{
-    IterationInfo, Marginals, MarginalsTiming, Method, Optimizer, OptimizerOptions, Report,
-    marginal_covariances,
+    IterationInfo, LambdaSchedule, Marginals, MarginalsTiming, Method, Optimizer, OptimizerOptions,
+    Report, marginal_covariances,
 };

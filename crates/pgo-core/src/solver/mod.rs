@@ -38,6 +38,33 @@ pub enum Method {
     Dogleg,
 }
 
+/// How Levenberg–Marquardt's damping λ (the system is `H + λI`) starts and changes.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub enum LambdaSchedule {
+    /// Nielsen's rule (g2o, Madsen–Nielsen–Tingleff): λ₀ = `lm_tau` · max Hᵢᵢ; after an
+    /// accepted step with gain ratio ρ, λ ← λ · max(1/3, 1 − (2ρ − 1)³) (at most 2/3 here);
+    /// after a rejected one λ ← λ·ν, ν ← 2ν (ν = 2 after each acceptance).
+    #[default]
+    Nielsen,
+    /// GTSAM's `LevenbergMarquardtParams` defaults (`lambdaInitial` 1e-5, `lambdaFactor` 10,
+    /// `useFixedLambdaFactor`): λ₀ = `initial` (absolute), λ ← λ / `factor` after an accepted
+    /// step and λ ← λ · `factor` after a rejected one. With GTSAM's stopping rule this is
+    /// GTSAM's LM step for step, so a side-by-side timing compares implementations, not
+    /// algorithms.
+    Fixed {
+        /// λ₀.
+        initial: f64,
+        /// The factor λ is divided by after an accepted step and multiplied by after a
+        /// rejected one (> 1).
+        factor: f64,
+    },
+}
+
+impl LambdaSchedule {
+    /// GTSAM 4.3's default schedule: `Fixed { initial: 1e-5, factor: 10 }`.
+    pub const GTSAM: LambdaSchedule = LambdaSchedule::Fixed { initial: 1e-5, factor: 10.0 };
+}
+
 /// Options of [`Optimizer`]. The defaults converge more tightly than GTSAM's (relative
 /// decrease 1e-7 against 1e-5) within 100 iterations.
 #[derive(Clone, Debug, PartialEq)]
@@ -59,6 +86,9 @@ pub struct OptimizerOptions {
     /// when they are not. On the g2o benchmarks this takes 4–9 iterations where τ = 1e-5 takes
     /// 9–65 to the same cost (crate README).
     pub lm_tau: f64,
+    /// LM: how λ starts and changes ([`LambdaSchedule`]); `lm_tau` is the start of the
+    /// default, Nielsen's.
+    pub lm_schedule: LambdaSchedule,
     /// LM: rejected trials per iteration before giving up (g2o: 10).
     pub lm_max_rejections: usize,
     /// LM: after a step that decreased the cost by more than 1.5 times the decrease the
@@ -83,10 +113,29 @@ impl Default for OptimizerOptions {
             absolute_decrease_tolerance: 1e-12,
             gradient_tolerance: 1e-10,
             lm_tau: 1e-12,
+            lm_schedule: LambdaSchedule::Nielsen,
             lm_max_rejections: 10,
             lm_step_extension: true,
             dogleg_initial_radius: 1.0,
             parallel: true,
+        }
+    }
+}
+
+impl OptimizerOptions {
+    /// GTSAM 4.3's `LevenbergMarquardtParams` defaults: relative and absolute decrease 1e-5,
+    /// 100 iterations, λ₀ = 1e-5 divided or multiplied by 10 ([`LambdaSchedule::GTSAM`]), no
+    /// step extension. From the same initial guess this follows GTSAM's LM iterate for iterate
+    /// (sphere2500: 5 iterations to 675.70096488, GTSAM's value to 10 digits), so timing the two
+    /// side by side compares implementations, not algorithms.
+    pub fn gtsam() -> Self {
+        Self {
+            relative_decrease_tolerance: 1e-5,
+            absolute_decrease_tolerance: 1e-5,
+            max_iterations: 100,
+            lm_schedule: LambdaSchedule::GTSAM,
+            lm_step_extension: false,
+            ..Self::default()
         }
     }
 }
@@ -615,7 +664,10 @@ impl<'a> Engine<'a> {
             let max_diag =
                 self.structure.diagonal.iter().fold(0.0f64, |m, &d| m.max(self.hessian[d]));
             if lambda.is_nan() {
-                lambda = self.options.lm_tau * max_diag.max(1e-300);
+                lambda = match self.options.lm_schedule {
+                    LambdaSchedule::Nielsen => self.options.lm_tau * max_diag.max(1e-300),
+                    LambdaSchedule::Fixed { initial, .. } => initial,
+                };
             }
             // Convergence without another factorisation: the decrease a Gauss–Newton step would
             // bring, ½ gᵀ (H + λI)⁻¹ g, estimated with the previous (nearly equal) factorisation.
@@ -665,15 +717,26 @@ impl<'a> Engine<'a> {
                         let step_norm = length * norm(&delta);
                         let used = lambda;
                         held = Some(lambda);
-                        let alpha = (1.0 - (2.0 * rho - 1.0).powi(3)).clamp(1.0 / 3.0, 2.0 / 3.0);
-                        lambda *= alpha;
+                        match self.options.lm_schedule {
+                            LambdaSchedule::Nielsen => {
+                                let alpha =
+                                    (1.0 - (2.0 * rho - 1.0).powi(3)).clamp(1.0 / 3.0, 2.0 / 3.0);
+                                lambda *= alpha;
+                            }
+                            LambdaSchedule::Fixed { factor, .. } => lambda /= factor,
+                        }
                         nu = 2.0;
                         break Some((new_cost, step_norm, length, used));
                     }
                 }
                 rejected += 1;
-                lambda *= nu;
-                nu *= 2.0;
+                match self.options.lm_schedule {
+                    LambdaSchedule::Nielsen => {
+                        lambda *= nu;
+                        nu *= 2.0;
+                    }
+                    LambdaSchedule::Fixed { factor, .. } => lambda *= factor,
+                }
                 if rejected >= self.options.lm_max_rejections || !lambda.is_finite() {
                     break None;
                 }
