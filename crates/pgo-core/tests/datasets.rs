@@ -113,7 +113,7 @@ fn gtsam_options_follow_gtsam_lm_iterate_for_iterate() {
         if name.contains("torus3D") || name.contains("MIT") {
             continue;
         }
-        let mut g = read_g2o_file(&dir.join(name), &ReadOptions::default()).expect("parses");
+        let mut g = read_g2o_file(dir.join(name), &ReadOptions::default()).expect("parses");
         initialize(&mut g, InitMode::File).expect("initial guess");
         let mut p = Problem::from_g2o(&g, RobustKernel::none()).expect("problem");
         let opt = Optimizer::new(OptimizerOptions::gtsam()).with_fixed(p.fixed.iter().copied());
