@@ -72,7 +72,7 @@ impl Clone for SteppedRate {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(24))]
+    #![proptest_config(slam_testkit::proptest_config(24))]
 
     #[test]
     fn accelerating_motion_is_within_the_bound(

@@ -61,7 +61,7 @@ fn coordinate() -> impl Strategy<Value = f64> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(256))]
+    #![proptest_config(slam_testkit::proptest_config(256))]
 
     #[test]
     fn round_trips_bit_for_bit(

@@ -209,7 +209,7 @@ fn any_f64() -> impl Strategy<Value = f64> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(256))]
+    #![proptest_config(slam_testkit::proptest_config(256))]
 
     /// Any input: an Ok or an Err, never a panic; an Err leaves the buffer unchanged.
     #[test]

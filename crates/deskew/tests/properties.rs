@@ -38,7 +38,7 @@ fn model(twist: &Vector6<f64>, geodesic: bool) -> ConstantVelocity {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(64))]
+    #![proptest_config(slam_testkit::proptest_config(64))]
 
     #[test]
     fn zero_motion_leaves_points_unchanged(

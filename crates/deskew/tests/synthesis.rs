@@ -52,6 +52,7 @@ fn revolution(n: usize, a0: f64, spin: Spin) -> Vec<[f64; 3]> {
 }
 
 proptest! {
+    #![proptest_config(slam_testkit::proptest_config(256))]
     // LOAM's unwrap compares each azimuth with the start and end ones under π/2 margins, so it
     // needs a sweep dense enough that beams are well under π/2 apart: at least 8 points over
     // the revolution (n = 3 puts them 0.999π apart, where the rule is ambiguous).

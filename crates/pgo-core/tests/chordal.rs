@@ -169,7 +169,7 @@ fn all_weightings() -> impl Strategy<Value = RotationWeighting> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(64))]
+    #![proptest_config(slam_testkit::proptest_config(64))]
 
     #[test]
     fn noise_free_3d_graph_is_recovered_exactly(

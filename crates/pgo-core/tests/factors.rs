@@ -19,7 +19,7 @@ fn info(n: usize) -> NoiseModel {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 96, .. ProptestConfig::default() })]
+    #![proptest_config(slam_testkit::proptest_config(96))]
 
     #[test]
     fn between_se3(a in st::se3(5.0), z in st::se3(3.0), xi in st::twist3(1.0)) {

@@ -436,7 +436,7 @@ fn build_3d(
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+    #![proptest_config(slam_testkit::proptest_config(256))]
 
     #[test]
     fn random_2d_graphs_round_trip(g in graph_2d()) {

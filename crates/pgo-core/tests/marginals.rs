@@ -581,7 +581,7 @@ fn benchmark_graphs_satisfy_sigma_h_equals_identity() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+    #![proptest_config(slam_testkit::proptest_config(48))]
 
     /// Random small planar and spatial graphs (sizes, loop counts, gauges, seeds) match the
     /// dense inverse.

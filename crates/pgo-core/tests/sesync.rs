@@ -49,7 +49,7 @@ fn edge2(i: usize, j: usize, z: &Se2, kappa: f64, tau: f64) -> SeSyncEdge {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 64, .. ProptestConfig::default() })]
+    #![proptest_config(slam_testkit::proptest_config(64))]
 
     #[test]
     fn factor_jacobians_3d(a in st::se3(5.0), b in st::se3(5.0), z in st::se3(3.0)) {

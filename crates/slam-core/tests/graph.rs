@@ -99,7 +99,7 @@ fn info6() -> NoiseModel {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 64, .. ProptestConfig::default() })]
+    #![proptest_config(slam_testkit::proptest_config(64))]
 
     /// Factors written against the interface get their Jacobians verified generically.
     #[test]

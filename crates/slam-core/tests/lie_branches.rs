@@ -164,7 +164,7 @@ fn navstate_retract_is_gtsam_component_wise() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 256, .. ProptestConfig::default() })]
+    #![proptest_config(slam_testkit::proptest_config(256))]
 
     /// `exp(log(R)) == R` over the whole rotation range, near π included.
     #[test]
@@ -260,7 +260,7 @@ fn rotation_constructors_validate() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 128, .. ProptestConfig::default() })]
+    #![proptest_config(slam_testkit::proptest_config(128))]
 
     /// `Exp` equals the matrix exponential of the hat matrix (nalgebra's Padé `expm`, an
     /// independent implementation), and `Ad(Exp ξ) = expm(ad_ξ)`.

@@ -35,7 +35,7 @@ macro_rules! group_suite {
             type G = $g;
 
             proptest! {
-                #![proptest_config(ProptestConfig { cases: 128, .. ProptestConfig::default() })]
+                #![proptest_config(slam_testkit::proptest_config(128))]
 
                 #[test]
                 fn identity_and_inverse(a in $elem) {

@@ -66,6 +66,7 @@ fn display_has_nine_decimals() {
 }
 
 proptest! {
+    #![proptest_config(slam_testkit::proptest_config(256))]
     /// Display then parse is the identity on every representable time.
     #[test]
     fn display_parse_round_trip(ns in (i64::MIN + 1)..=i64::MAX) {
