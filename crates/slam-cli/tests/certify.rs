@@ -9,7 +9,8 @@ fn slam(args: &[&str]) -> std::process::Output {
 }
 
 fn temp_graph(name: &str, text: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("slam-cli-certify-{}-{name}", std::process::id()));
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("slam-cli-certify-{}-{name}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
     let path = dir.join(format!("{name}.g2o"));
     std::fs::write(&path, text).expect("write");

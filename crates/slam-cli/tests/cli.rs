@@ -51,7 +51,8 @@ fn bad_arguments_are_usage_errors() {
 
 /// A small planar loop with a landmark, written to a fresh temporary folder.
 fn temp_graph(name: &str, text: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("slam-cli-test-{}-{name}", std::process::id()));
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("slam-cli-test-{}-{name}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
     let path = dir.join(format!("{name}.g2o"));
     std::fs::write(&path, text).expect("write");

@@ -13,7 +13,8 @@ fn slam(args: &[&str]) -> Output {
 
 /// A CSV written to a fresh temporary folder.
 fn temp_csv(name: &str, text: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("slam-cli-preint-{}-{name}", std::process::id()));
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("slam-cli-preint-{}-{name}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
     let path = dir.join(format!("{name}.csv"));
     std::fs::write(&path, text).expect("write");
