@@ -1,7 +1,7 @@
 //! The error type of the dataset readers: every variant names the file and, where there is one,
 //! the 1-based line.
 
-use slam_core::Timestamp;
+use slam_core::{TimeDelta, Timestamp};
 
 /// Errors from reading or writing a dataset file.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -54,6 +54,25 @@ pub enum DatasetError {
         prev: Timestamp,
         /// Offending timestamp.
         got: Timestamp,
+    },
+    /// An event that comes after a later one was already released by a time-ordering stream
+    /// (more than the reordering window late).
+    #[error(
+        "{file}: line {line}: time {got} is earlier than an event already released ({released}): \
+         the record is more than the reordering window ({window}) out of time order; widen the \
+         window or load the file in memory"
+    )]
+    OutOfOrder {
+        /// The file.
+        file: String,
+        /// 1-based line number.
+        line: usize,
+        /// The record's time.
+        got: Timestamp,
+        /// The latest time already released.
+        released: Timestamp,
+        /// The window in force.
+        window: TimeDelta,
     },
     /// A quaternion of zero norm.
     #[error("{file}: line {line}: quaternion (qx qy qz qw) has zero norm")]
