@@ -2,6 +2,7 @@
 #![warn(missing_docs)]
 
 mod cli;
+mod dataset;
 mod deskew;
 mod eval;
 mod optimize;
@@ -77,6 +78,7 @@ fn main() -> ExitCode {
         Command::Sim(args) => sim::run(args),
         Command::Eval { command } => eval::run(command),
         Command::Deskew(args) => deskew::run(args),
+        Command::Dataset { command: DatasetCommand::Info(args) } => dataset::info(args),
         other => return not_available(other),
     };
     match result {

@@ -15,7 +15,7 @@
 //!   no maximum range: beams at or above [`CarmenOptions::flaser_max_range_m`] (default 50 m)
 //!   and beams ≤ 0 are "no return" and dropped from the scan (they are still counted in
 //!   [`ScanEvent::beams`]). Intel's no-return beams read 81.83 m and its longest return is
-//!   26.3 m; ACES's no-return beams read 50.00 m: 50 m is right for both.
+//!   26.37 m; ACES's no-return beams read 50.00 m: 50 m is right for both.
 //! * `ROBOTLASER1 type start_angle fov resolution max_range accuracy remission_mode n r_1 … r_n
 //!   m e_1 … e_m laser_x laser_y laser_theta robot_x robot_y robot_theta tv rv
 //!   forward_safety_dist side_safety_dist turn_axis`: beam `i` at `start_angle + i·resolution`,

@@ -74,6 +74,14 @@ pub enum DatasetError {
         /// The window in force.
         window: TimeDelta,
     },
+    /// A path whose content is of no dataset kind this crate reads.
+    #[error("{file}: not a dataset this toolkit reads: {reason}")]
+    UnknownKind {
+        /// The path.
+        file: String,
+        /// What was found.
+        reason: String,
+    },
     /// A quaternion of zero norm.
     #[error("{file}: line {line}: quaternion (qx qy qz qw) has zero norm")]
     ZeroQuaternion {

@@ -3,6 +3,7 @@
 
 pub mod carmen;
 pub mod error;
+pub mod info;
 pub mod kitti;
 pub mod relations;
 pub mod source;
@@ -15,6 +16,7 @@ pub use carmen::{
     CarmenRecord, LaserKind, carmen_events,
 };
 pub use error::DatasetError;
+pub use info::{DatasetInfo, DatasetKind, dataset_info, detect};
 pub use kitti::{
     format_kitti, kitti_trajectory, parse_kitti, parse_kitti_times, read_kitti, write_kitti,
 };

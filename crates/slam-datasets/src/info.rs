@@ -1,0 +1,163 @@
+//! What a dataset holds (`slam dataset info PATH`): its kind, detected from the content, and
+//! the counts of its sensor messages.
+//!
+//! A file's kind comes from its first data line (after decompression; blank lines and `#`
+//! comments skipped), never from its name: a CARMEN message name (`ODOM`, `FLASER`, `RLASER`,
+//! `ROBOTLASER1`, `PARAM`, `SYNC`, `TRUEPOS`, `NMEA-GGA`) is a CARMEN log. A folder's kind comes
+//! from the files that define its format (see [`DatasetKind`]).
+//!
+//! Counts: `scans` are laser messages, `odometry` odometry messages (not the poses embedded in
+//! laser lines), `imu` IMU samples, `detections` detection frames, `positions` position fixes;
+//! `duration_s` is the span (latest − earliest) of the sensor messages' timestamps, whatever
+//! their order in the file.
+
+use std::io::Read;
+use std::path::Path;
+
+use slam_core::{SensorEvent, Timestamp};
+
+use crate::carmen::{CarmenMessage, CarmenReader};
+use crate::error::DatasetError;
+use crate::source::open_text;
+
+/// The kinds of dataset this crate reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DatasetKind {
+    /// A CARMEN log (file).
+    Carmen,
+}
+
+impl DatasetKind {
+    /// The name printed by `slam dataset info`.
+    pub fn name(self) -> &'static str {
+        match self {
+            DatasetKind::Carmen => "carmen",
+        }
+    }
+}
+
+/// What a dataset holds.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DatasetInfo {
+    /// The kind.
+    pub kind: DatasetKind,
+    /// Laser messages (scans).
+    pub scans: usize,
+    /// Odometry messages.
+    pub odometry: usize,
+    /// IMU samples.
+    pub imu: usize,
+    /// Detection frames.
+    pub detections: usize,
+    /// Position fixes.
+    pub positions: usize,
+    /// Messages skipped as of an unknown kind (CARMEN `SYNC`, …).
+    pub skipped: usize,
+    /// Earliest sensor time.
+    pub first: Option<Timestamp>,
+    /// Latest sensor time.
+    pub last: Option<Timestamp>,
+}
+
+impl DatasetInfo {
+    fn new(kind: DatasetKind) -> Self {
+        Self {
+            kind,
+            scans: 0,
+            odometry: 0,
+            imu: 0,
+            detections: 0,
+            positions: 0,
+            skipped: 0,
+            first: None,
+            last: None,
+        }
+    }
+
+    /// `last − first` in seconds (0 without messages).
+    pub fn duration_s(&self) -> f64 {
+        match (self.first, self.last) {
+            // Through i128 nanoseconds, so 2691.296606 s prints as such.
+            (Some(a), Some(b)) => {
+                (i128::from(b.as_nanos()) - i128::from(a.as_nanos())) as f64 / 1e9
+            }
+            _ => 0.0,
+        }
+    }
+
+    fn saw(&mut self, t: Timestamp) {
+        self.first = Some(self.first.map_or(t, |f| f.min(t)));
+        self.last = Some(self.last.map_or(t, |l| l.max(t)));
+    }
+
+    /// Counts one event.
+    pub fn count(&mut self, event: &SensorEvent) {
+        match event {
+            SensorEvent::Scan(_) => self.scans += 1,
+            SensorEvent::Odometry(_) => self.odometry += 1,
+            SensorEvent::Imu(_) => self.imu += 1,
+            SensorEvent::Detections(_) => self.detections += 1,
+            SensorEvent::Position(_) => self.positions += 1,
+        }
+        self.saw(event.time());
+    }
+}
+
+/// The first data line of a file (at most 64 KiB are read).
+fn first_data_line(path: &Path) -> Result<String, DatasetError> {
+    let (source, _) = open_text(path)?;
+    let mut head = Vec::new();
+    source.take(1 << 16).read_to_end(&mut head).map_err(|e| DatasetError::io(path, &e))?;
+    let text = String::from_utf8_lossy(&head);
+    let text = text.strip_prefix('\u{feff}').unwrap_or(&text);
+    Ok(text
+        .lines()
+        .map(str::trim)
+        .find(|l| !l.is_empty() && !l.starts_with('#'))
+        .unwrap_or("")
+        .to_owned())
+}
+
+const CARMEN_KINDS: [&str; 8] =
+    ["ODOM", "FLASER", "RLASER", "ROBOTLASER1", "PARAM", "SYNC", "TRUEPOS", "NMEA-GGA"];
+
+/// Detects the kind of the dataset at `path` from its content.
+pub fn detect(path: &Path) -> Result<DatasetKind, DatasetError> {
+    let unknown =
+        |reason: String| DatasetError::UnknownKind { file: path.display().to_string(), reason };
+    if path.is_dir() {
+        return Err(unknown("a folder of no known kind".into()));
+    }
+    let line = first_data_line(path)?;
+    let first = line.split_whitespace().next().unwrap_or("");
+    if CARMEN_KINDS.contains(&first) {
+        return Ok(DatasetKind::Carmen);
+    }
+    let shown: String = line.chars().take(60).collect();
+    Err(unknown(format!("its first data line is `{shown}`")))
+}
+
+/// Reads the dataset at `path` (of a detected kind) and counts what it holds.
+pub fn dataset_info(path: &Path) -> Result<DatasetInfo, DatasetError> {
+    let kind = detect(path)?;
+    let mut info = DatasetInfo::new(kind);
+    match kind {
+        DatasetKind::Carmen => {
+            for record in CarmenReader::open(path)? {
+                match record?.message {
+                    CarmenMessage::Odom(o) => {
+                        info.odometry += 1;
+                        info.saw(o.stamp.ipc_timestamp);
+                    }
+                    CarmenMessage::Laser(l) => {
+                        info.scans += 1;
+                        info.saw(l.stamp.ipc_timestamp);
+                    }
+                    CarmenMessage::Param(_) => {}
+                    CarmenMessage::Skipped { .. } => info.skipped += 1,
+                }
+            }
+        }
+    }
+    Ok(info)
+}
