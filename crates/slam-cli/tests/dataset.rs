@@ -46,6 +46,36 @@ fn carmen_logs() {
 }
 
 #[test]
+fn victoria_park_mrclam_and_imu_csv() {
+    let root = match slam_testkit::dataset("victoria-park/inputs.dat") {
+        Ok(root) => root,
+        Err(skip) => return eprintln!("{skip}"),
+    };
+    let _ = slam_testkit::dataset("mrclam/Barcodes.dat");
+    let _ = slam_testkit::dataset("imu/imu_seed0_10s.csv");
+    // (kind, scans, odometry, imu, detections, positions, duration_s)
+    let cases = [
+        ("victoria-park", "victoria-park", 0, 61_945, 0, 7230, 4466, 1549.573),
+        ("mrclam", "mrclam", 0, 225_000, 0, 12_689, 0, 1499.98),
+        ("imu/imu_seed0_10s.csv", "imu-csv", 0, 0, 2001, 0, 0, 10.0),
+    ];
+    for (rel, kind, scans, odometry, imu, detections, positions, duration_s) in cases {
+        let path = root.join(rel);
+        if !path.exists() {
+            continue;
+        }
+        let v = info(&path);
+        assert_eq!(v["kind"], kind, "{rel}");
+        assert_eq!(v["scans"], scans, "{rel}");
+        assert_eq!(v["odometry"], odometry, "{rel}");
+        assert_eq!(v["imu"], imu, "{rel}");
+        assert_eq!(v["detections"], detections, "{rel}");
+        assert_eq!(v["positions"], positions, "{rel}");
+        assert!((v["duration_s"].as_f64().unwrap() - duration_s).abs() < 1e-9, "{rel}: {v}");
+    }
+}
+
+#[test]
 fn kind_from_content_not_name_and_unknown_content_fails() {
     let dir = temp_dir("kinds");
     // A CARMEN log under a misleading name.

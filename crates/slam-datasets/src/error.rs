@@ -42,8 +42,8 @@ pub enum DatasetError {
     },
     /// A timestamp that does not increase over the previous line's.
     #[error(
-        "{file}: line {line}: timestamp {got} does not increase over the previous pose's ({prev}); \
-         sort the file by time and drop duplicate stamps"
+        "{file}: line {line}: timestamp {got} does not increase over the previous line's ({prev}); \
+         sort the file by time (and, where times must increase, drop duplicate stamps)"
     )]
     NonMonotonicTime {
         /// The file.

@@ -3,8 +3,12 @@
 //!
 //! A file's kind comes from its first data line (after decompression; blank lines and `#`
 //! comments skipped), never from its name: a CARMEN message name (`ODOM`, `FLASER`, `RLASER`,
-//! `ROBOTLASER1`, `PARAM`, `SYNC`, `TRUEPOS`, `NMEA-GGA`) is a CARMEN log. A folder's kind comes
-//! from the files that define its format (see [`DatasetKind`]).
+//! `ROBOTLASER1`, `PARAM`, `SYNC`, `TRUEPOS`, `NMEA-GGA`) is a CARMEN log; a line of seven
+//! comma-separated numbers, or the header `t,ax,ay,az,gx,gy,gz`, is an IMU CSV. A folder's kind
+//! comes from the files that define its format (see [`DatasetKind`]). Victoria Park counts its
+//! odometry inputs, its detection frames and its GPS fixes (the raw laser is not shipped, so no
+//! scans); MR.CLAM counts every robot's odometry and detection frames together, with the
+//! reconstructed 50 Hz odometry times.
 //!
 //! Counts: `scans` are laser messages, `odometry` odometry messages (not the poses embedded in
 //! laser lines), `imu` IMU samples, `detections` detection frames, `positions` position fixes;
@@ -18,13 +22,22 @@ use slam_core::{SensorEvent, Timestamp};
 
 use crate::carmen::{CarmenMessage, CarmenReader};
 use crate::error::DatasetError;
+use crate::imu_csv::{IMU_CSV_HEADER, imu_csv_events};
+use crate::mrclam::{MrClamOptions, is_mrclam, mrclam_events, mrclam_robots};
 use crate::source::open_text;
+use crate::victoria_park::{VictoriaParkOptions, VictoriaParkPaths, victoria_park_events};
 
 /// The kinds of dataset this crate reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum DatasetKind {
     /// A CARMEN log (file).
     Carmen,
+    /// A Victoria Park folder (`inputs.dat`, `measurements.dat`, `gps.dat`).
+    VictoriaPark,
+    /// An MR.CLAM folder (`Barcodes.dat` and `RobotN_Odometry.dat`, `RobotN_Measurement.dat`).
+    MrClam,
+    /// An IMU CSV file (`t,ax,ay,az,gx,gy,gz`).
+    ImuCsv,
 }
 
 impl DatasetKind {
@@ -32,6 +45,9 @@ impl DatasetKind {
     pub fn name(self) -> &'static str {
         match self {
             DatasetKind::Carmen => "carmen",
+            DatasetKind::VictoriaPark => "victoria-park",
+            DatasetKind::MrClam => "mrclam",
+            DatasetKind::ImuCsv => "imu-csv",
         }
     }
 }
@@ -126,12 +142,28 @@ pub fn detect(path: &Path) -> Result<DatasetKind, DatasetError> {
     let unknown =
         |reason: String| DatasetError::UnknownKind { file: path.display().to_string(), reason };
     if path.is_dir() {
-        return Err(unknown("a folder of no known kind".into()));
+        if VictoriaParkPaths::is_victoria_park(path) {
+            return Ok(DatasetKind::VictoriaPark);
+        }
+        if is_mrclam(path) {
+            return Ok(DatasetKind::MrClam);
+        }
+        return Err(unknown(
+            "a folder of no known kind (Victoria Park: inputs.dat, measurements.dat, gps.dat; \
+             MR.CLAM: Barcodes.dat, RobotN_Odometry.dat, RobotN_Measurement.dat)"
+                .into(),
+        ));
     }
     let line = first_data_line(path)?;
     let first = line.split_whitespace().next().unwrap_or("");
     if CARMEN_KINDS.contains(&first) {
         return Ok(DatasetKind::Carmen);
+    }
+    let csv: Vec<&str> = line.split(',').map(str::trim).collect();
+    let header =
+        csv.len() == 7 && csv.iter().zip(IMU_CSV_HEADER).all(|(a, b)| a.eq_ignore_ascii_case(b));
+    if header || (csv.len() == 7 && csv.iter().all(|f| f.parse::<f64>().is_ok())) {
+        return Ok(DatasetKind::ImuCsv);
     }
     let shown: String = line.chars().take(60).collect();
     Err(unknown(format!("its first data line is `{shown}`")))
@@ -156,6 +188,23 @@ pub fn dataset_info(path: &Path) -> Result<DatasetInfo, DatasetError> {
                     CarmenMessage::Param(_) => {}
                     CarmenMessage::Skipped { .. } => info.skipped += 1,
                 }
+            }
+        }
+        DatasetKind::VictoriaPark => {
+            for event in victoria_park_events(path, VictoriaParkOptions::default())? {
+                info.count(&event?);
+            }
+        }
+        DatasetKind::MrClam => {
+            for robot in mrclam_robots(path) {
+                for event in mrclam_events(path, robot, MrClamOptions::default())? {
+                    info.count(&event?);
+                }
+            }
+        }
+        DatasetKind::ImuCsv => {
+            for event in imu_csv_events(path)? {
+                info.count(&event?);
             }
         }
     }

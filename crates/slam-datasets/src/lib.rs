@@ -3,13 +3,18 @@
 
 pub mod carmen;
 pub mod error;
+pub mod frames;
+pub mod imu_csv;
 pub mod info;
 pub mod kitti;
+pub mod mrclam;
 pub mod relations;
+mod rows;
 pub mod source;
 pub mod stream;
 mod text;
 pub mod tum;
+pub mod victoria_park;
 
 pub use carmen::{
     CarmenLaser, CarmenLog, CarmenMessage, CarmenOdom, CarmenOptions, CarmenParam, CarmenReader,

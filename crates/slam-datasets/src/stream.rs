@@ -140,3 +140,49 @@ impl std::fmt::Debug for Pending {
         write!(f, "Pending(line {}, t {})", self.line, self.t)
     }
 }
+
+/// A boxed stream of events, as [`Merged`] takes them.
+pub type EventStream<'a> = Box<dyn Iterator<Item = Result<SensorEvent, DatasetError>> + Send + 'a>;
+
+/// Merges streams that are each in time order into one: the earliest head first, ties to the
+/// stream listed first (the order a stable sort of the concatenated streams gives). An error of
+/// one stream is passed on as soon as it is that stream's head, and that stream goes on.
+pub struct Merged<'a> {
+    heads: Vec<Option<Result<SensorEvent, DatasetError>>>,
+    sources: Vec<EventStream<'a>>,
+}
+
+impl<'a> Merged<'a> {
+    /// Merges `sources`.
+    pub fn new(mut sources: Vec<EventStream<'a>>) -> Self {
+        let heads = sources.iter_mut().map(|s| s.next()).collect();
+        Self { heads, sources }
+    }
+}
+
+impl Iterator for Merged<'_> {
+    type Item = Result<SensorEvent, DatasetError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        let mut best: Option<(usize, Option<Timestamp>)> = None;
+        for (k, head) in self.heads.iter().enumerate() {
+            let t = match head {
+                None => continue,
+                Some(Err(_)) => None,
+                Some(Ok(e)) => Some(e.time()),
+            };
+            let better = match best {
+                None => true,
+                Some((_, None)) => false,
+                Some((_, Some(b))) => t.is_none_or(|t| t < b),
+            };
+            if better {
+                best = Some((k, t));
+            }
+        }
+        let (k, _) = best?;
+        let item = self.heads[k].take();
+        self.heads[k] = self.sources[k].next();
+        item
+    }
+}
