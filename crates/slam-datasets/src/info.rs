@@ -8,7 +8,8 @@
 //! comes from the files that define its format (see [`DatasetKind`]). Victoria Park counts its
 //! odometry inputs, its detection frames and its GPS fixes (the raw laser is not shipped, so no
 //! scans); MR.CLAM counts every robot's odometry and detection frames together, with the
-//! reconstructed 50 Hz odometry times.
+//! reconstructed 50 Hz odometry times; a `slam-sim` folder counts its sweeps, odometry and IMU
+//! rows and its detector frames (empty ones included).
 //!
 //! Counts: `scans` are laser messages, `odometry` odometry messages (not the poses embedded in
 //! laser lines), `imu` IMU samples, `detections` detection frames, `positions` position fixes;
@@ -24,6 +25,7 @@ use crate::carmen::{CarmenMessage, CarmenReader};
 use crate::error::DatasetError;
 use crate::imu_csv::{IMU_CSV_HEADER, imu_csv_events};
 use crate::mrclam::{MrClamOptions, is_mrclam, mrclam_events, mrclam_robots};
+use crate::sim_folder::{SimPaths, sim_events};
 use crate::source::open_text;
 use crate::victoria_park::{VictoriaParkOptions, VictoriaParkPaths, victoria_park_events};
 
@@ -38,6 +40,8 @@ pub enum DatasetKind {
     MrClam,
     /// An IMU CSV file (`t,ax,ay,az,gx,gy,gz`).
     ImuCsv,
+    /// A `slam sim` output folder (`meta.json`, `scans.csv`, …).
+    SimFolder,
 }
 
 impl DatasetKind {
@@ -48,6 +52,7 @@ impl DatasetKind {
             DatasetKind::VictoriaPark => "victoria-park",
             DatasetKind::MrClam => "mrclam",
             DatasetKind::ImuCsv => "imu-csv",
+            DatasetKind::SimFolder => "slam-sim",
         }
     }
 }
@@ -142,6 +147,9 @@ pub fn detect(path: &Path) -> Result<DatasetKind, DatasetError> {
     let unknown =
         |reason: String| DatasetError::UnknownKind { file: path.display().to_string(), reason };
     if path.is_dir() {
+        if SimPaths::is_sim_folder(path) {
+            return Ok(DatasetKind::SimFolder);
+        }
         if VictoriaParkPaths::is_victoria_park(path) {
             return Ok(DatasetKind::VictoriaPark);
         }
@@ -150,7 +158,8 @@ pub fn detect(path: &Path) -> Result<DatasetKind, DatasetError> {
         }
         return Err(unknown(
             "a folder of no known kind (Victoria Park: inputs.dat, measurements.dat, gps.dat; \
-             MR.CLAM: Barcodes.dat, RobotN_Odometry.dat, RobotN_Measurement.dat)"
+             MR.CLAM: Barcodes.dat, RobotN_Odometry.dat, RobotN_Measurement.dat; slam-sim: \
+             meta.json, scans.csv)"
                 .into(),
         ));
     }
@@ -200,6 +209,11 @@ pub fn dataset_info(path: &Path) -> Result<DatasetInfo, DatasetError> {
                 for event in mrclam_events(path, robot, MrClamOptions::default())? {
                     info.count(&event?);
                 }
+            }
+        }
+        DatasetKind::SimFolder => {
+            for event in sim_events(path)? {
+                info.count(&event?);
             }
         }
         DatasetKind::ImuCsv => {

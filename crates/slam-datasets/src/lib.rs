@@ -10,6 +10,7 @@ pub mod kitti;
 pub mod mrclam;
 pub mod relations;
 mod rows;
+pub mod sim_folder;
 pub mod source;
 pub mod stream;
 mod text;
