@@ -265,3 +265,101 @@ fn imu_csv_shared_file_and_bad_rows() {
     ));
     assert_eq!(ImuCsvReader::new(" 0 , 1,2,3,4,5,6\n".as_bytes(), "s").count(), 1);
 }
+
+// ---------------------------------------------------------------- property tests
+
+mod properties {
+    use proptest::prelude::*;
+    use proptest::test_runner::{FileFailurePersistence, RngSeed};
+    use slam_core::Timestamp;
+    use slam_datasets::imu_csv::parse_imu_csv;
+    use slam_datasets::mrclam::{mrclam_measurements_from, mrclam_odometry_from};
+    use slam_datasets::sim_folder::{SimSweepReader, sim_detections_from, sim_odometry_from};
+    use slam_datasets::victoria_park::{
+        vp_gps_from, vp_inputs_from, vp_sensors_from, vp_trees_from,
+    };
+
+    fn config(cases: u32) -> ProptestConfig {
+        ProptestConfig {
+            cases,
+            rng_seed: RngSeed::Fixed(0x1a4d_3a2c),
+            failure_persistence: Some(Box::new(FileFailurePersistence::Direct(
+                "tests/proptest-regressions/landmarks.txt",
+            ))),
+            ..ProptestConfig::default()
+        }
+    }
+
+    fn rows() -> impl Strategy<Value = Vec<(i64, [f64; 6])>> {
+        prop::collection::vec((1i64..1_000_000_000, prop::array::uniform6(-1e3f64..1e3)), 1..30)
+    }
+
+    /// Every reader of this crate's row formats, on the same text.
+    fn read_all(text: &str) {
+        let b = text.as_bytes();
+        let _ = parse_imu_csv(text, "p");
+        let _ = slam_datasets::CarmenLog::parse(text, "p");
+        let _ = slam_datasets::sim_folder::SimMeta::parse(text, "p");
+        let _ = vp_inputs_from(b, "p").count();
+        let _ = vp_trees_from(b, "p").count();
+        let _ = vp_gps_from(b, "p").count();
+        let _ = vp_sensors_from(b, "p").count();
+        let _ = mrclam_odometry_from(b, "p", Some(slam_core::TimeDelta::from_nanos(20_000_000)))
+            .count();
+        let _ = mrclam_measurements_from(b, "p").count();
+        let _ = sim_odometry_from(b, "p").count();
+        let _ = sim_detections_from(b, "p").count();
+        let _ =
+            SimSweepReader::new(std::io::Cursor::new(text.to_owned().into_bytes()), "p", 3).count();
+    }
+
+    proptest! {
+        #![proptest_config(config(64))]
+
+        #[test]
+        fn imu_rows_round_trip(rows in rows()) {
+            let mut t = 0i64;
+            let mut text = String::from("t,ax,ay,az,gx,gy,gz\n");
+            let mut expected = Vec::new();
+            for (dt, v) in &rows {
+                t += dt;
+                let ts = Timestamp::from_nanos(t);
+                text.push_str(&format!("{ts},{},{},{},{},{},{}\n", v[0], v[1], v[2], v[3], v[4], v[5]));
+                expected.push((ts, *v));
+            }
+            let back = parse_imu_csv(&text, "p").unwrap();
+            prop_assert_eq!(back.len(), expected.len());
+            for (r, (t, v)) in back.iter().zip(&expected) {
+                prop_assert_eq!(r.sample.t, *t);
+                prop_assert_eq!(r.sample.accel_m_s2.as_slice(), &v[..3]);
+                prop_assert_eq!(r.sample.gyro_rad_s.as_slice(), &v[3..]);
+            }
+        }
+
+        #[test]
+        fn a_mutated_row_errors_naming_its_line(
+            rows in rows(),
+            which in 0usize..1000,
+            field in 0usize..7,
+            garbage in prop_oneof![Just("nan"), Just("x"), Just(""), Just("1e999"), Just("-inf"), Just("1..2")],
+        ) {
+            let mut t = 0i64;
+            let mut lines: Vec<String> = rows.iter().map(|(dt, v)| {
+                t += dt;
+                format!("{},{},{},{},{},{},{}", Timestamp::from_nanos(t), v[0], v[1], v[2], v[3], v[4], v[5])
+            }).collect();
+            let k = which % lines.len();
+            let mut f: Vec<String> = lines[k].split(',').map(str::to_owned).collect();
+            f[field] = garbage.to_owned();
+            lines[k] = f.join(",");
+            let text = lines.join("\n");
+            let e = parse_imu_csv(&text, "p").unwrap_err();
+            prop_assert!(e.to_string().contains(&format!("p: line {}", k + 1)), "{}", e);
+        }
+
+        #[test]
+        fn arbitrary_text_never_panics(text in "[0-9a-z.,\\- \\n\\t#%]{0,300}") {
+            read_all(&text);
+        }
+    }
+}
