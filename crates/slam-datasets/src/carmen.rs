@@ -34,7 +34,10 @@
 //! `robot_x robot_y robot_theta` for ROBOTLASER1); `base_from_sensor` is `robot⁻¹ · laser` from
 //! the laser and robot pose fields when they differ, the identity when they are equal. In
 //! intel and aces they are equal in every message (and both logs say
-//! `PARAM robot_frontlaser_offset 0.0`), so the laser is the base.
+//! `PARAM robot_frontlaser_offset 0.0`), so the laser is the base. An `RLASER` is read the
+//! same way, in the rear laser's own frame: its mounting (facing backwards) is known only if
+//! the log writes its laser pose with the turned heading; a log that writes equal poses gets
+//! the identity, which is wrong for a rear laser (neither shared log has one).
 //!
 //! The Intel log is not in time order (631 FLASER and 602 ODOM messages step back, by up to
 //! 0.9 s): the streaming events go through [`Reordered`] (window

@@ -71,7 +71,7 @@ impl<R: BufRead, const M: usize> Iterator for TimedRows<R, M> {
                 Err(e) => return Some(Err(e)),
             };
             let line = raw.trim();
-            if line.is_empty() || line.starts_with('#') || line.starts_with('%') {
+            if line.is_empty() || line.starts_with('#') {
                 continue;
             }
             let collected: Vec<&str> = match self.separator {
