@@ -8,7 +8,8 @@ use slam_datasets::dataset_info;
 use crate::cli::DatasetInfoArgs;
 
 /// Counts the dataset's messages; the JSON has the §7 keys (`kind, scans, odometry, imu,
-/// duration_s`) plus `detections`, `positions`, `skipped` (messages of unknown kinds) and the
+/// duration_s`) plus `detections` (detection frames, empty ones included where the source
+/// has them), `positions`, `skipped` (messages of unknown kinds) and the
 /// first and last sensor times.
 pub(crate) fn info(args: &DatasetInfoArgs) -> Result<Value> {
     let info = dataset_info(&args.path)
