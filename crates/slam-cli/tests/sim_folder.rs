@@ -12,8 +12,8 @@ use slam_datasets::sim_folder::{SimFolder, SimObject, SimRange, sim_events};
 use slam_sim::{Hit, Return, Scenario, SimConfig, Simulation};
 
 fn temp_dir(name: &str) -> std::path::PathBuf {
-    let dir =
-        std::env::temp_dir().join(format!("slam-cli-simfolder-{}-{name}", std::process::id()));
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("slam-cli-simfolder-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     dir
 }

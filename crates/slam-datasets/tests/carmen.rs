@@ -220,7 +220,8 @@ fn laser_mounting_from_differing_poses_and_robotlaser1() {
 
 #[test]
 fn plain_gzip_and_bzip2_read_the_same() {
-    let dir = std::env::temp_dir().join(format!("slam-datasets-carmen-{}", std::process::id()));
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("slam-datasets-carmen-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let plain = dir.join("small.log");
     std::fs::write(&plain, SMALL).unwrap();

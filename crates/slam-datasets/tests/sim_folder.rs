@@ -95,7 +95,8 @@ fn tiny_folder_events() {
 
 /// A copy of the fixture with one file replaced.
 fn broken(name: &str, file: &str, text: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("slam-datasets-sim-{}-{name}", std::process::id()));
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("slam-datasets-sim-{}-{name}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     for entry in std::fs::read_dir(fixture()).unwrap() {
         let entry = entry.unwrap();
