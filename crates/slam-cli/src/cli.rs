@@ -217,6 +217,16 @@ pub(crate) struct TrackArgs {
     /// Truth-and-measurement scenario (JSON).
     #[arg(long)]
     pub(crate) scenario: PathBuf,
+    /// Which implementation of the filter.
+    #[arg(long, value_enum, default_value = "gm")]
+    pub(crate) filter: TrackFilter,
+}
+
+/// The implementation `slam track` runs.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub(crate) enum TrackFilter {
+    /// Gaussian-mixture CBMeMBer (Kalman update).
+    Gm,
 }
 
 /// Arguments of `slam sim`.

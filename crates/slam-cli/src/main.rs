@@ -7,6 +7,7 @@ mod eval;
 mod optimize;
 mod preint;
 mod sim;
+mod track;
 
 use std::process::ExitCode;
 
@@ -77,6 +78,7 @@ fn main() -> ExitCode {
         Command::Sim(args) => sim::run(args),
         Command::Eval { command } => eval::run(command),
         Command::Deskew(args) => deskew::run(args),
+        Command::Track(args) => track::run(args),
         other => return not_available(other),
     };
     match result {

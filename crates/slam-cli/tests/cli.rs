@@ -27,7 +27,6 @@ fn help_lists_every_subcommand() {
 #[test]
 fn unbuilt_commands_exit_2_and_name_what_is_missing() {
     let cases: &[(&[&str], &str)] = &[
-        (&["track", "--scenario", "s.json"], "rfs-cbmember"),
         (&["dataset", "info", "x.clf"], "slam-datasets"),
         (&["run", "x.clf", "--out", "d"], "slam-pipeline"),
     ];

@@ -5,6 +5,7 @@ pub mod error;
 pub mod kitti;
 pub mod relations;
 mod text;
+pub mod tracking;
 pub mod tum;
 
 pub use error::DatasetError;
