@@ -57,6 +57,13 @@ const BENCHES: &[Bench] = &[
         target: "deskew",
         about: "deskew: points per second, constant-velocity and IMU pose tables, 2-D and 3-D, one and all threads",
     },
+    // In slam-cli, where the scenario reader (slam-datasets) and the filter meet.
+    Bench {
+        name: "track",
+        package: "slam-cli",
+        target: "track",
+        about: "rfs-cbmember: ms per step of the GM-CBMeMBer on Vo et al.'s linear scenario, clutter 10 and 30",
+    },
 ];
 
 /// The default number of measured runs.

@@ -9,6 +9,7 @@ pub mod gaussian;
 pub mod gm;
 pub mod model;
 pub mod scenarios;
+pub mod smc;
 pub mod unscented;
 
 pub use cardinality::{Extraction, cardinality_distribution, extract, map_cardinality};
@@ -22,4 +23,5 @@ pub use model::{
     SurvivalProbability, UniformClutter, wrap_angle,
 };
 pub use scenarios::{LinearExample, LinearModels, NonlinearExample, NonlinearModels};
+pub use smc::{SmcBernoulli, SmcCbmember, SmcConfig};
 pub use unscented::UnscentedParams;

@@ -228,13 +228,15 @@ pub struct CoordinatedTurn {
 }
 
 impl CoordinatedTurn {
-    /// `sin(ωT)/ω` and `(1 − cos(ωT))/ω` with their limits at `ω → 0`.
+    /// `sin(ωT)/ω` and `(1 − cos(ωT))/ω = 2 sin²(ωT/2)/ω` (no cancellation), by their series
+    /// for `|ωT| < 10⁻³`.
     fn coefficients(omega: f64, t: f64) -> (f64, f64) {
         let a = omega * t;
-        if a.abs() < 1e-6 {
-            (t * (1.0 - a * a / 6.0), t * (a / 2.0 - a * a * a / 24.0))
+        if a.abs() < 1e-3 {
+            let a2 = a * a;
+            (t * (1.0 - a2 / 6.0 + a2 * a2 / 120.0), t * a * (0.5 - a2 / 24.0 + a2 * a2 / 720.0))
         } else {
-            (a.sin() / omega, (1.0 - a.cos()) / omega)
+            (a.sin() / omega, 2.0 * (0.5 * a).sin().powi(2) / omega)
         }
     }
 }
@@ -256,10 +258,13 @@ impl MotionModel<5> for CoordinatedTurn {
         let (s, c1) = Self::coefficients(w, t);
         let (sin, cos) = (w * t).sin_cos();
         // d s/dω and d c1/dω (series near 0).
-        let (ds, dc1) = if (w * t).abs() < 1e-4 {
-            (-w * t * t * t / 3.0, t * t / 2.0 - w * w * t * t * t * t / 8.0)
+        let a = w * t;
+        let (ds, dc1) = if a.abs() < 1e-2 {
+            let a2 = a * a;
+            (t * t * a * (-1.0 / 3.0 + a2 / 30.0), t * t * (0.5 - a2 / 8.0 + a2 * a2 / 144.0))
         } else {
-            ((t * cos * w - sin) / (w * w), (t * sin * w - (1.0 - cos)) / (w * w))
+            let one_minus_cos = 2.0 * (0.5 * a).sin().powi(2);
+            ((t * cos * w - sin) / (w * w), (t * sin * w - one_minus_cos) / (w * w))
         };
         let mut j = SMatrix::<f64, 5, 5>::zeros();
         j[(0, 0)] = 1.0;

@@ -220,6 +220,9 @@ pub(crate) struct TrackArgs {
     /// Which implementation of the filter.
     #[arg(long, value_enum, default_value = "gm")]
     pub(crate) filter: TrackFilter,
+    /// Seed of the particle filter's random stream.
+    #[arg(long, default_value_t = 0)]
+    pub(crate) seed: u64,
 }
 
 /// The implementation `slam track` runs.
@@ -227,6 +230,8 @@ pub(crate) struct TrackArgs {
 pub(crate) enum TrackFilter {
     /// Gaussian-mixture CBMeMBer (Kalman update).
     Gm,
+    /// Particle (SMC) CBMeMBer.
+    Smc,
 }
 
 /// Arguments of `slam sim`.

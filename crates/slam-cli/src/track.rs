@@ -5,13 +5,16 @@
 //! The filter's models are the scenario's: Vo et al.'s linear example (constant velocity with
 //! `sigma_v`, position measurements with `sigma_z`, `p_d`, `p_s`, the birth terms with existence
 //! `birth.weight`, clutter `clutter_rate` uniform on `region²`); the toolbox's component
-//! management and MAP-cardinality extraction (rfs-cbmember's defaults).
+//! management and MAP-cardinality extraction (rfs-cbmember's defaults). `--filter gm` (default)
+//! is the Gaussian-mixture filter with the Kalman update, `--filter smc` the particle filter
+//! (1000/300 particles, seeded by `--seed`).
 
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use rfs_cbmember::{GmCbmember, GmConfig, LinearExample};
+use rfs_cbmember::{GmCbmember, GmConfig, LinearExample, SmcCbmember, SmcConfig};
 use serde_json::{Value, json};
+use slam_core::MultiTargetFilter;
 use slam_core::Timestamp;
 use slam_core::nalgebra::{SVector, Vector2};
 use slam_datasets::tracking::{TrackingScenario, read_tracking_scenario};
@@ -66,8 +69,22 @@ pub(crate) struct TrackRun {
 /// Runs the GM-CBMeMBer on the scenario.
 pub(crate) fn run_gm(sc: &TrackingScenario, config: GmConfig) -> Result<TrackRun> {
     let example = linear_example(sc)?;
-    let mut filter =
-        GmCbmember::<4, 2, _>::new(example.models(), config, Timestamp::from_nanos(0))?;
+    let filter = GmCbmember::<4, 2, _>::new(example.models(), config, Timestamp::from_nanos(0))?;
+    run_filter(sc, filter)
+}
+
+/// Runs the particle CBMeMBer on the scenario.
+pub(crate) fn run_smc(sc: &TrackingScenario, config: SmcConfig) -> Result<TrackRun> {
+    let example = linear_example(sc)?;
+    let filter = SmcCbmember::<4, 2, _>::new(example.models(), config, Timestamp::from_nanos(0))?;
+    run_filter(sc, filter)
+}
+
+/// Steps any filter through the scenario (one step per second) and scores it.
+fn run_filter<F>(sc: &TrackingScenario, mut filter: F) -> Result<TrackRun>
+where
+    F: MultiTargetFilter<Measurement = SVector<f64, 2>, State = SVector<f64, 4>>,
+{
     let mut run = TrackRun {
         ospa: Vec::new(),
         cardinality: Vec::new(),
@@ -79,7 +96,9 @@ pub(crate) fn run_gm(sc: &TrackingScenario, config: GmConfig) -> Result<TrackRun
         let z: Vec<SVector<f64, 2>> =
             sc.measurements[k].iter().map(|m| Vector2::new(m.z[0], m.z[1])).collect();
         let start = Instant::now();
-        filter.step(example.dt_s, &z).with_context(|| format!("step {k}"))?;
+        let t = Timestamp::from_nanos(k as i64 * 1_000_000_000);
+        filter.predict(t).with_context(|| format!("step {k}: predict"))?;
+        filter.update(&z).with_context(|| format!("step {k}: update"))?;
         let est = filter.estimates();
         run.step_ms.push(start.elapsed().as_secs_f64() * 1e3);
         let est_pos: Vec<Vector2<f64>> =
@@ -103,6 +122,7 @@ pub(crate) fn run(args: &TrackArgs) -> Result<Value> {
     let sc = read_tracking_scenario(&args.scenario)?;
     let run = match args.filter {
         TrackFilter::Gm => run_gm(&sc, GmConfig::default())?,
+        TrackFilter::Smc => run_smc(&sc, SmcConfig { seed: args.seed, ..SmcConfig::default() })?,
     };
     let truth: Vec<usize> = (1..=sc.steps).map(|k| sc.truth[k].len()).collect();
     let card_err: Vec<f64> =
@@ -116,7 +136,7 @@ pub(crate) fn run(args: &TrackArgs) -> Result<Value> {
         mean(&run.step_ms)
     );
     Ok(json!({
-        "filter": match args.filter { TrackFilter::Gm => "gm-cbmember" },
+        "filter": match args.filter { TrackFilter::Gm => "gm-cbmember", TrackFilter::Smc => "smc-cbmember" },
         "steps": sc.steps,
         "mean_ospa": mean_ospa,
         "ospa": run.ospa,
