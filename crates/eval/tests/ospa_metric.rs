@@ -7,7 +7,10 @@ use proptest::test_runner::{FileFailurePersistence, RngSeed};
 use slam_core::nalgebra::Vector2;
 
 fn points(max: usize) -> impl Strategy<Value = Vec<Vector2<f64>>> {
-    prop::collection::vec((-60.0..60.0f64, -60.0..60.0f64).prop_map(|(a, b)| Vector2::new(a, b)), 0..=max)
+    prop::collection::vec(
+        (-60.0..60.0f64, -60.0..60.0f64).prop_map(|(a, b)| Vector2::new(a, b)),
+        0..=max,
+    )
 }
 
 fn config(cases: u32) -> ProptestConfig {

@@ -33,8 +33,17 @@ fn track(path: &Path) -> (f64, f64) {
     let steps = v["steps"].as_u64().expect("steps") as usize;
     assert_eq!(v["ospa"].as_array().expect("ospa").len(), steps);
     assert_eq!(v["cardinality"].as_array().expect("cardinality").len(), steps);
-    assert!(v["ospa"].as_array().expect("ospa").iter().all(|o| (0.0..=100.0).contains(&o.as_f64().expect("number"))));
-    (v["mean_ospa"].as_f64().expect("mean_ospa"), v["mean_abs_cardinality_error"].as_f64().expect("error"))
+    assert!(
+        v["ospa"]
+            .as_array()
+            .expect("ospa")
+            .iter()
+            .all(|o| (0.0..=100.0).contains(&o.as_f64().expect("number")))
+    );
+    (
+        v["mean_ospa"].as_f64().expect("mean_ospa"),
+        v["mean_abs_cardinality_error"].as_f64().expect("error"),
+    )
 }
 
 /// Measured ratios of our mean OSPA to GM-PHD's: 0.934 on seed 0 (13.84 m against 14.82 m),
@@ -66,7 +75,10 @@ fn beats_stone_soup_gmphd_on_every_fixture() {
         let name = run["scenario"].as_str().expect("name");
         let gmphd = run["mean_ospa"].as_f64().expect("mean_ospa");
         let (ospa, card) = track(&fixtures().join(name));
-        eprintln!("{name}: mean OSPA {ospa:.3} m (GM-PHD {gmphd:.3}, ratio {:.3}), mean |N̂ − N| {card:.3}", ospa / gmphd);
+        eprintln!(
+            "{name}: mean OSPA {ospa:.3} m (GM-PHD {gmphd:.3}, ratio {:.3}), mean |N̂ − N| {card:.3}",
+            ospa / gmphd
+        );
         assert!(ospa <= RATIO_BOUND * gmphd, "{name}: {ospa} against {gmphd}");
         assert!(card < 0.8, "{name}: cardinality error {card}");
         ratios.push(ospa / gmphd);

@@ -9,6 +9,7 @@ pub mod output;
 pub mod route;
 mod scenarios;
 pub mod sensors;
+pub mod tracking;
 pub mod world;
 
 use std::path::Path;
