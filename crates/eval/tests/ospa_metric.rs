@@ -16,7 +16,7 @@ fn points(max: usize) -> impl Strategy<Value = Vec<Vector2<f64>>> {
 fn config(cases: u32) -> ProptestConfig {
     ProptestConfig {
         cases,
-        rng_seed: RngSeed::Fixed(0x05_9a_3e7),
+        rng_seed: RngSeed::Fixed(0x0059_a3e7),
         failure_persistence: Some(Box::new(FileFailurePersistence::Direct(
             "tests/proptest-regressions/ospa_metric.txt",
         ))),

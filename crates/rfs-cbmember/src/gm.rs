@@ -99,7 +99,7 @@ impl GmConfig {
         if !(self.existence_min > 0.0 && self.existence_min < self.existence_max) {
             return Err(bad("existence_min", self.existence_min, "in (0, existence_max)"));
         }
-        if !(self.existence_max < 1.0) {
+        if self.existence_max.is_nan() || self.existence_max >= 1.0 {
             return Err(bad("existence_max", self.existence_max, "below 1"));
         }
         if !(self.prune_existence >= 0.0 && self.prune_existence < 1.0) {
@@ -398,7 +398,7 @@ impl<const NX: usize, const NZ: usize, M: ModelSet<NX, NZ>> GmCbmember<NX, NZ, M
             let total: f64 = mixture.iter().map(|g| g.weight).sum();
             let r_u = if kappa + den > 0.0 { num / (kappa + den) } else { 0.0 };
             associations.push(AssociatedMeasurement { z: *z, r_updated: r_u });
-            if !(total > 0.0) || r_u <= 0.0 {
+            if total.is_nan() || total <= 0.0 || r_u <= 0.0 {
                 continue;
             }
             mixture.iter_mut().for_each(|g| g.weight /= total);

@@ -307,7 +307,7 @@ impl<const NX: usize, const NZ: usize, M: ModelSet<NX, NZ>> SmcCbmember<NX, NZ, 
             let r_u = if kappa + den > 0.0 { num / (kappa + den) } else { 0.0 };
             associations.push(AssociatedMeasurement { z: *z, r_updated: r_u });
             let total_share: f64 = share.iter().sum();
-            if r_u <= self.config.prune_existence || !(total_share > 0.0) {
+            if r_u <= self.config.prune_existence || total_share.is_nan() || total_share <= 0.0 {
                 continue;
             }
             // Resample the union directly: first the tracks by share, then particles in each.

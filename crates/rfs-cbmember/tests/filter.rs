@@ -238,7 +238,7 @@ fn bad_input_is_an_error() {
 fn config(cases: u32) -> ProptestConfig {
     ProptestConfig {
         cases,
-        rng_seed: RngSeed::Fixed(0xcb_3e3b),
+        rng_seed: RngSeed::Fixed(0x00cb_3e3b),
         failure_persistence: Some(Box::new(FileFailurePersistence::Direct(
             "tests/proptest-regressions/filter.txt",
         ))),

@@ -15,7 +15,7 @@ use slam_testkit::numerical_jacobian;
 fn config(cases: u32) -> ProptestConfig {
     ProptestConfig {
         cases,
-        rng_seed: RngSeed::Fixed(0x7e_5715),
+        rng_seed: RngSeed::Fixed(0x007e_5715),
         failure_persistence: Some(Box::new(FileFailurePersistence::Direct(
             "tests/proptest-regressions/models.txt",
         ))),
