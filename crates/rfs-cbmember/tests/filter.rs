@@ -278,3 +278,78 @@ proptest! {
         }
     }
 }
+
+/// A state-dependent p_D (a field of view): a track outside it keeps its existence while
+/// unseen (r_L = r when p_D = 0), one inside loses it on a missed detection.
+#[test]
+fn tracks_outside_the_field_of_view_keep_their_existence() {
+    let base = LinearExample::default().models();
+    let fov = rfs_cbmember::FieldOfView {
+        p_d: 0.98,
+        origin: [0.0, 0.0],
+        heading_rad: 0.0,
+        half_angle_rad: std::f64::consts::FRAC_PI_4,
+        max_range_m: 500.0,
+    };
+    let cov = Matrix4::from_diagonal(&Vector4::new(25.0, 4.0, 25.0, 4.0));
+    let birth =
+        |m: Vector4<f64>| BirthBernoulli { existence: 0.5, mixture: vec![Gaussian::new(m, cov)] };
+    let inside = Vector4::new(200.0, 0.0, 0.0, 0.0);
+    let outside = Vector4::new(-200.0, 0.0, 0.0, 0.0);
+    let models = Models {
+        motion: base.motion,
+        measurement: base.measurement,
+        birth: FixedBirth { bernoullis: vec![birth(inside), birth(outside)] },
+        survival: Constant(1.0),
+        detection: fov,
+        clutter: base.clutter,
+    };
+    let mut f =
+        GmCbmember::<4, 2, _>::new(models, GmConfig::default(), Timestamp::from_nanos(0)).unwrap();
+    f.step(1.0, &[]).unwrap();
+    let r_of = |x: f64| {
+        f.tracks()
+            .iter()
+            .filter(|t| (t.mixture[0].mean[0] - x).abs() < 50.0)
+            .map(|t| t.existence)
+            .fold(0.0, f64::max)
+    };
+    assert!((r_of(-200.0) - 0.5).abs() < 1e-12, "unseen: {}", r_of(-200.0));
+    let expected = 0.5 * (1.0 - 0.98) / (1.0 - 0.5 * 0.98);
+    assert!((r_of(200.0) - expected).abs() < 1e-12, "missed: {}", r_of(200.0));
+}
+
+/// Measurement-driven birth: a measurement far from every track gives a birth Bernoulli at
+/// the next step, placed by the inverse measurement, with `r_B = min(r_max, λ_B (1 − r_U)/Σ)`.
+#[test]
+fn measurement_driven_birth_follows_unexplained_measurements() {
+    let base = LinearExample::default().models();
+    let inverse = |z: &Vector2<f64>| {
+        Gaussian::new(
+            Vector4::new(z[0], 0.0, z[1], 0.0),
+            Matrix4::from_diagonal(&Vector4::new(100.0, 400.0, 100.0, 400.0)),
+        )
+    };
+    let models = Models {
+        motion: base.motion,
+        measurement: base.measurement,
+        birth: rfs_cbmember::MeasurementDrivenBirth { rate: 0.5, max_existence: 0.3, inverse },
+        survival: base.survival,
+        detection: base.detection,
+        clutter: base.clutter,
+    };
+    let mut f =
+        GmCbmember::<4, 2, _>::new(models, GmConfig::default(), Timestamp::from_nanos(0)).unwrap();
+    // Step 1: no track yet, so the measurement is unexplained (r_U = 0).
+    f.step(1.0, &[Vector2::new(100.0, 100.0)]).unwrap();
+    assert_eq!(f.associations().len(), 1);
+    assert_eq!(f.associations()[0].r_updated, 0.0);
+    // Step 2: a birth at (100, 100) with r = min(0.3, 0.5 · 1/1) appears and is updated.
+    f.predict_dt(1.0).unwrap();
+    let born: Vec<_> =
+        f.tracks().iter().filter(|t| (t.mixture[0].mean[0] - 100.0).abs() < 1e-9).collect();
+    assert_eq!(born.len(), 1);
+    assert!((born[0].existence - 0.3).abs() < 1e-12);
+    f.update_with(&[Vector2::new(102.0, 99.0)]).unwrap();
+    assert!(f.associations()[0].r_updated > 0.3);
+}
