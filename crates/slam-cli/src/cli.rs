@@ -217,6 +217,21 @@ pub(crate) struct TrackArgs {
     /// Truth-and-measurement scenario (JSON).
     #[arg(long)]
     pub(crate) scenario: PathBuf,
+    /// Which implementation of the filter.
+    #[arg(long, value_enum, default_value = "gm")]
+    pub(crate) filter: TrackFilter,
+    /// Seed of the particle filter's random stream.
+    #[arg(long, default_value_t = 0)]
+    pub(crate) seed: u64,
+}
+
+/// The implementation `slam track` runs.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub(crate) enum TrackFilter {
+    /// Gaussian-mixture CBMeMBer (Kalman update).
+    Gm,
+    /// Particle (SMC) CBMeMBer.
+    Smc,
 }
 
 /// Arguments of `slam sim`.

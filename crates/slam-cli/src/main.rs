@@ -8,6 +8,7 @@ mod eval;
 mod optimize;
 mod preint;
 mod sim;
+mod track;
 
 use std::process::ExitCode;
 
@@ -79,6 +80,7 @@ fn main() -> ExitCode {
         Command::Eval { command } => eval::run(command),
         Command::Deskew(args) => deskew::run(args),
         Command::Dataset { command: DatasetCommand::Info(args) } => dataset::info(args),
+        Command::Track(args) => track::run(args),
         other => return not_available(other),
     };
     match result {

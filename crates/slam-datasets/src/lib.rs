@@ -14,6 +14,7 @@ pub mod sim_folder;
 pub mod source;
 pub mod stream;
 mod text;
+pub mod tracking;
 pub mod tum;
 pub mod victoria_park;
 
