@@ -1,0 +1,484 @@
+//! Typed configuration with documented defaults (`serde`, `deny_unknown_fields`).
+//!
+//! The defaults are meant to work unchanged on the CARMEN logs (intel, aces: 180 beams over
+//! 180°, about 5 scans/s, with wheel odometry as the motion guess) and on `slam-sim` scans
+//! (1080 beams over 360°, 20 Hz). Every length is in metres, every angle in radians, every
+//! duration in seconds; the unit is in the field's name.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::LidarError;
+
+fn check(
+    field: &'static str,
+    value: f64,
+    ok: bool,
+    reason: &'static str,
+) -> Result<(), LidarError> {
+    if ok && value.is_finite() { Ok(()) } else { Err(LidarError::Config { field, value, reason }) }
+}
+
+/// Point-to-line ICP ([`crate::PointToLineIcp`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IcpConfig {
+    /// Gauss-Newton iterations at most (each re-associates the correspondences). Default 30.
+    pub max_iterations: usize,
+    /// Convergence: the step's translation below this (m). Default 1e-5.
+    pub convergence_translation_m: f64,
+    /// Convergence: the step's rotation below this (rad). Default 1e-5.
+    pub convergence_rotation_rad: f64,
+    /// Fewest correspondences for a registration. Default 10.
+    pub min_correspondences: usize,
+    /// Neighbours (the point included) used to fit each target point's line. Default 6.
+    pub normal_neighbours: usize,
+    /// Neighbours farther than this are not used for the line fit (m). Default 1.0.
+    pub normal_radius_m: f64,
+    /// A target point gets a normal only if its neighbourhood is line-like: smallest over
+    /// largest eigenvalue of the neighbours' covariance at most this. Default 0.1.
+    pub max_line_eigen_ratio: f64,
+    /// Correspondence distance when called through [`slam_core::ScanRegistration`] (m); the
+    /// odometry passes its adaptive threshold instead. Default 1.0.
+    pub max_correspondence_distance_m: f64,
+    /// Robust-kernel scale κ when called through [`slam_core::ScanRegistration`] (m); the
+    /// odometry passes σ/3 instead. Default 0.1.
+    pub kernel_scale_m: f64,
+    /// Degeneracy test: a direction of the Gauss-Newton matrix (rotation scaled by the RMS
+    /// point range) whose eigenvalue is below this fraction of the largest is not updated.
+    /// Default 0.02.
+    pub degeneracy_eigen_ratio: f64,
+    /// Floor of the residual standard deviation σ used for the information matrix (m).
+    /// Default 0.01.
+    pub min_residual_sigma_m: f64,
+}
+
+impl Default for IcpConfig {
+    fn default() -> Self {
+        Self {
+            max_iterations: 30,
+            convergence_translation_m: 1e-5,
+            convergence_rotation_rad: 1e-5,
+            min_correspondences: 10,
+            normal_neighbours: 6,
+            normal_radius_m: 1.0,
+            max_line_eigen_ratio: 0.1,
+            max_correspondence_distance_m: 1.0,
+            kernel_scale_m: 0.1,
+            degeneracy_eigen_ratio: 0.02,
+            min_residual_sigma_m: 0.01,
+        }
+    }
+}
+
+impl IcpConfig {
+    /// Checks every field's range.
+    pub fn validate(&self) -> Result<(), LidarError> {
+        check(
+            "icp.max_iterations",
+            self.max_iterations as f64,
+            self.max_iterations >= 1,
+            "at least 1",
+        )?;
+        check(
+            "icp.convergence_translation_m",
+            self.convergence_translation_m,
+            self.convergence_translation_m >= 0.0,
+            "non-negative",
+        )?;
+        check(
+            "icp.convergence_rotation_rad",
+            self.convergence_rotation_rad,
+            self.convergence_rotation_rad >= 0.0,
+            "non-negative",
+        )?;
+        check(
+            "icp.min_correspondences",
+            self.min_correspondences as f64,
+            self.min_correspondences >= 3,
+            "at least 3",
+        )?;
+        check(
+            "icp.normal_neighbours",
+            self.normal_neighbours as f64,
+            self.normal_neighbours >= 3,
+            "at least 3",
+        )?;
+        check("icp.normal_radius_m", self.normal_radius_m, self.normal_radius_m > 0.0, "positive")?;
+        check(
+            "icp.max_line_eigen_ratio",
+            self.max_line_eigen_ratio,
+            (0.0..=1.0).contains(&self.max_line_eigen_ratio),
+            "in [0, 1]",
+        )?;
+        check(
+            "icp.max_correspondence_distance_m",
+            self.max_correspondence_distance_m,
+            self.max_correspondence_distance_m > 0.0,
+            "positive",
+        )?;
+        check("icp.kernel_scale_m", self.kernel_scale_m, self.kernel_scale_m > 0.0, "positive")?;
+        check(
+            "icp.degeneracy_eigen_ratio",
+            self.degeneracy_eigen_ratio,
+            (0.0..1.0).contains(&self.degeneracy_eigen_ratio),
+            "in [0, 1)",
+        )?;
+        check(
+            "icp.min_residual_sigma_m",
+            self.min_residual_sigma_m,
+            self.min_residual_sigma_m > 0.0,
+            "positive",
+        )
+    }
+}
+
+/// The laser-odometry front end ([`crate::LidarOdometry`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OdometryConfig {
+    /// Returns closer than this are dropped (m): the robot itself. Default 0.1.
+    pub min_range_m: f64,
+    /// Returns farther than this are dropped (m). Default 40.
+    pub max_range_m: f64,
+    /// Grid side for downsampling each scan (m). Default 0.05.
+    pub scan_voxel_m: f64,
+    /// Grid side for downsampling the local map (m). Default 0.05.
+    pub map_voxel_m: f64,
+    /// Keyframes kept in the local map. Default 20.
+    pub local_map_keyframes: usize,
+    /// A scan becomes a keyframe when it is this far from the last keyframe (m). Default 0.3.
+    pub keyframe_distance_m: f64,
+    /// ... or turned this much from it (rad). Default 0.2 (11.5°).
+    pub keyframe_angle_rad: f64,
+    /// ... or this long after it (s). Default 10.
+    pub keyframe_interval_s: f64,
+    /// KISS-ICP's adaptive threshold: σ before any motion sample (m). Default 0.3.
+    pub initial_sigma_m: f64,
+    /// Only scans that moved at least this far (translation plus `model_range_m` times
+    /// rotation, m) feed the model-deviation statistics. Default 0.05.
+    pub min_motion_m: f64,
+    /// The range that converts a rotation error into a displacement in the model error
+    /// `‖t‖ + 2 r sin(θ/2)` (m); KISS-ICP uses the sensor's maximum range. Default 10.
+    pub model_range_m: f64,
+    /// Floor of the adaptive σ (m), so that a few perfect predictions cannot shrink the
+    /// correspondence distance 3σ below the map's noise. Default 0.03.
+    pub min_sigma_m: f64,
+    /// Ceiling of the adaptive σ (m). Default 1.0.
+    pub max_sigma_m: f64,
+    /// A registration whose inliers are fewer than this fraction of the scan's points is not
+    /// trusted: the motion guess is used instead. Default 0.25.
+    pub min_inlier_ratio: f64,
+    /// The ICP used against the local map.
+    pub icp: IcpConfig,
+}
+
+impl Default for OdometryConfig {
+    fn default() -> Self {
+        Self {
+            min_range_m: 0.1,
+            max_range_m: 40.0,
+            scan_voxel_m: 0.05,
+            map_voxel_m: 0.05,
+            local_map_keyframes: 20,
+            keyframe_distance_m: 0.3,
+            keyframe_angle_rad: 0.2,
+            keyframe_interval_s: 10.0,
+            initial_sigma_m: 0.3,
+            min_motion_m: 0.05,
+            model_range_m: 10.0,
+            min_sigma_m: 0.03,
+            max_sigma_m: 1.0,
+            min_inlier_ratio: 0.25,
+            icp: IcpConfig::default(),
+        }
+    }
+}
+
+impl OdometryConfig {
+    /// Checks every field's range.
+    pub fn validate(&self) -> Result<(), LidarError> {
+        check("odometry.min_range_m", self.min_range_m, self.min_range_m >= 0.0, "non-negative")?;
+        check(
+            "odometry.max_range_m",
+            self.max_range_m,
+            self.max_range_m > self.min_range_m,
+            "greater than min_range_m",
+        )?;
+        check(
+            "odometry.scan_voxel_m",
+            self.scan_voxel_m,
+            self.scan_voxel_m >= 0.0,
+            "non-negative",
+        )?;
+        check("odometry.map_voxel_m", self.map_voxel_m, self.map_voxel_m >= 0.0, "non-negative")?;
+        check(
+            "odometry.local_map_keyframes",
+            self.local_map_keyframes as f64,
+            self.local_map_keyframes >= 1,
+            "at least 1",
+        )?;
+        check(
+            "odometry.keyframe_distance_m",
+            self.keyframe_distance_m,
+            self.keyframe_distance_m > 0.0,
+            "positive",
+        )?;
+        check(
+            "odometry.keyframe_angle_rad",
+            self.keyframe_angle_rad,
+            self.keyframe_angle_rad > 0.0,
+            "positive",
+        )?;
+        check(
+            "odometry.keyframe_interval_s",
+            self.keyframe_interval_s,
+            self.keyframe_interval_s > 0.0,
+            "positive",
+        )?;
+        check(
+            "odometry.initial_sigma_m",
+            self.initial_sigma_m,
+            self.initial_sigma_m > 0.0,
+            "positive",
+        )?;
+        check(
+            "odometry.min_motion_m",
+            self.min_motion_m,
+            self.min_motion_m >= 0.0,
+            "non-negative",
+        )?;
+        check(
+            "odometry.model_range_m",
+            self.model_range_m,
+            self.model_range_m >= 0.0,
+            "non-negative",
+        )?;
+        check("odometry.min_sigma_m", self.min_sigma_m, self.min_sigma_m > 0.0, "positive")?;
+        check(
+            "odometry.max_sigma_m",
+            self.max_sigma_m,
+            self.max_sigma_m >= self.min_sigma_m,
+            "at least min_sigma_m",
+        )?;
+        check(
+            "odometry.min_inlier_ratio",
+            self.min_inlier_ratio,
+            (0.0..=1.0).contains(&self.min_inlier_ratio),
+            "in [0, 1]",
+        )?;
+        self.icp.validate()
+    }
+}
+
+/// Loop closure ([`crate::LoopDetector`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LoopClosureConfig {
+    /// The most recent keyframes (before the query) are never candidates: they are the local
+    /// map already. Default 40.
+    pub skip_recent_keyframes: usize,
+    /// Candidates are keyframes within this distance of the query's estimate (m), widened by
+    /// `uncertainty_sigmas` standard deviations of the query's position when an uncertainty is
+    /// given. Default 3.
+    pub search_radius_m: f64,
+    /// Standard deviations of the query's position added to the search radius. Default 3.
+    pub uncertainty_sigmas: f64,
+    /// The search radius never exceeds this (m). Default 10.
+    pub max_search_radius_m: f64,
+    /// At most this many candidates are verified per query, nearest first, no two anchored
+    /// within `submap_keyframes` of each other. Default 3.
+    pub max_candidates: usize,
+    /// Keyframes on each side of a candidate that form its submap. Default 5.
+    pub submap_keyframes: usize,
+    /// Grid side of the submap's likelihood grid (m). Default 0.05.
+    pub grid_resolution_m: f64,
+    /// Standard deviation of the likelihood grid's Gaussian around each submap point (m).
+    /// Default 0.05.
+    pub likelihood_sigma_m: f64,
+    /// Half-width of the correlative search window in x and y around the prior (m). Default 1.
+    pub search_linear_m: f64,
+    /// Half-width of the correlative search window in heading (rad). Default 0.35 (20°).
+    pub search_angular_rad: f64,
+    /// Heading step of the correlative search (rad). Default 0.01.
+    pub angular_step_rad: f64,
+    /// The coarse level of the two-level search groups this many fine cells per side.
+    /// Default 8.
+    pub coarse_factor: usize,
+    /// Grid side for downsampling the query scan (m). Default 0.05.
+    pub query_voxel_m: f64,
+    /// Correlative score (mean likelihood of the query points, in [0, 1]) a match needs.
+    /// Default 0.6.
+    pub min_score: f64,
+    /// Correspondence distance of the ICP refinement (m). Default 0.3.
+    pub refine_max_distance_m: f64,
+    /// Robust-kernel scale of the ICP refinement (m). Default 0.05.
+    pub refine_kernel_m: f64,
+    /// The refinement's inliers over the query's points must reach this. Default 0.6.
+    pub min_inlier_ratio: f64,
+    /// The refinement's inlier RMSE must stay below this (m). Default 0.05.
+    pub max_rmse_m: f64,
+    /// The refinement must not move the pose farther than this from the correlative match (m).
+    /// Default 0.2.
+    pub max_refine_shift_m: f64,
+    /// The closure's information is the refinement's times this (ICP information is
+    /// optimistic, its residuals being correlated). Default 0.1.
+    pub information_scale: f64,
+    /// The ICP of the refinement (normals of the submap).
+    pub icp: IcpConfig,
+}
+
+impl Default for LoopClosureConfig {
+    fn default() -> Self {
+        Self {
+            skip_recent_keyframes: 40,
+            search_radius_m: 3.0,
+            uncertainty_sigmas: 3.0,
+            max_search_radius_m: 10.0,
+            max_candidates: 3,
+            submap_keyframes: 5,
+            grid_resolution_m: 0.05,
+            likelihood_sigma_m: 0.05,
+            search_linear_m: 1.0,
+            search_angular_rad: 0.35,
+            angular_step_rad: 0.01,
+            coarse_factor: 8,
+            query_voxel_m: 0.05,
+            min_score: 0.6,
+            refine_max_distance_m: 0.3,
+            refine_kernel_m: 0.05,
+            min_inlier_ratio: 0.6,
+            max_rmse_m: 0.05,
+            max_refine_shift_m: 0.2,
+            information_scale: 0.1,
+            icp: IcpConfig::default(),
+        }
+    }
+}
+
+impl LoopClosureConfig {
+    /// Checks every field's range.
+    pub fn validate(&self) -> Result<(), LidarError> {
+        check(
+            "loop_closure.search_radius_m",
+            self.search_radius_m,
+            self.search_radius_m >= 0.0,
+            "non-negative",
+        )?;
+        check(
+            "loop_closure.uncertainty_sigmas",
+            self.uncertainty_sigmas,
+            self.uncertainty_sigmas >= 0.0,
+            "non-negative",
+        )?;
+        check(
+            "loop_closure.max_search_radius_m",
+            self.max_search_radius_m,
+            self.max_search_radius_m >= self.search_radius_m,
+            "at least search_radius_m",
+        )?;
+        check(
+            "loop_closure.max_candidates",
+            self.max_candidates as f64,
+            self.max_candidates >= 1,
+            "at least 1",
+        )?;
+        check(
+            "loop_closure.grid_resolution_m",
+            self.grid_resolution_m,
+            self.grid_resolution_m > 0.0,
+            "positive",
+        )?;
+        check(
+            "loop_closure.likelihood_sigma_m",
+            self.likelihood_sigma_m,
+            self.likelihood_sigma_m > 0.0,
+            "positive",
+        )?;
+        check(
+            "loop_closure.search_linear_m",
+            self.search_linear_m,
+            self.search_linear_m >= 0.0 && self.search_linear_m / self.grid_resolution_m <= 2000.0,
+            "non-negative and at most 2000 grid cells",
+        )?;
+        check(
+            "loop_closure.search_angular_rad",
+            self.search_angular_rad,
+            (0.0..=std::f64::consts::PI).contains(&self.search_angular_rad),
+            "in [0, π]",
+        )?;
+        check(
+            "loop_closure.angular_step_rad",
+            self.angular_step_rad,
+            self.angular_step_rad > 1e-4,
+            "above 1e-4",
+        )?;
+        check(
+            "loop_closure.coarse_factor",
+            self.coarse_factor as f64,
+            (1..=64).contains(&self.coarse_factor),
+            "in 1..=64",
+        )?;
+        check(
+            "loop_closure.query_voxel_m",
+            self.query_voxel_m,
+            self.query_voxel_m >= 0.0,
+            "non-negative",
+        )?;
+        check(
+            "loop_closure.min_score",
+            self.min_score,
+            (0.0..=1.0).contains(&self.min_score),
+            "in [0, 1]",
+        )?;
+        check(
+            "loop_closure.refine_max_distance_m",
+            self.refine_max_distance_m,
+            self.refine_max_distance_m > 0.0,
+            "positive",
+        )?;
+        check(
+            "loop_closure.refine_kernel_m",
+            self.refine_kernel_m,
+            self.refine_kernel_m > 0.0,
+            "positive",
+        )?;
+        check(
+            "loop_closure.min_inlier_ratio",
+            self.min_inlier_ratio,
+            (0.0..=1.0).contains(&self.min_inlier_ratio),
+            "in [0, 1]",
+        )?;
+        check("loop_closure.max_rmse_m", self.max_rmse_m, self.max_rmse_m > 0.0, "positive")?;
+        check(
+            "loop_closure.max_refine_shift_m",
+            self.max_refine_shift_m,
+            self.max_refine_shift_m > 0.0,
+            "positive",
+        )?;
+        check(
+            "loop_closure.information_scale",
+            self.information_scale,
+            self.information_scale > 0.0,
+            "positive",
+        )?;
+        self.icp.validate()
+    }
+}
+
+/// Both stages' configuration, as one file section.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LidarConfig {
+    /// The front end.
+    pub odometry: OdometryConfig,
+    /// Loop closure.
+    pub loop_closure: LoopClosureConfig,
+}
+
+impl LidarConfig {
+    /// Checks every field's range.
+    pub fn validate(&self) -> Result<(), LidarError> {
+        self.odometry.validate()?;
+        self.loop_closure.validate()
+    }
+}

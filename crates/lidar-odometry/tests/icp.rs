@@ -1,0 +1,167 @@
+//! Point-to-line ICP: exact recovery of known transforms, the residual's Jacobian against
+//! finite differences, degeneracy in a corridor, errors on bad input, determinism.
+
+mod common;
+
+use std::f64::consts::{PI, TAU};
+
+use lidar_odometry::{IcpConfig, LidarError, LineMap, PointToLineIcp, point_to_line_residual};
+use nalgebra::{Point2, Vector2, Vector3};
+use proptest::prelude::*;
+use proptest::test_runner::{FileFailurePersistence, RngSeed};
+use slam_core::{LieGroup, ScanRegistration, Se2};
+
+fn icp() -> PointToLineIcp {
+    PointToLineIcp::new(IcpConfig::default()).unwrap()
+}
+
+fn pose_error(a: &Se2, b: &Se2) -> (f64, f64) {
+    let d = a.inverse().compose(b);
+    (d.translation().norm(), d.angle_rad().abs())
+}
+
+#[test]
+fn recovers_the_transform_between_a_scan_and_its_moved_copy() {
+    let world = common::room();
+    let target = world.scan(&Se2::new(0.3, -0.2, 0.1), 720, TAU, 30.0);
+    let truth = Se2::new(0.25, -0.15, 0.12); // target_from_source
+    let source: Vec<_> = target.iter().map(|p| truth.inverse_transform_point(p)).collect();
+    let reg = icp().register(&source, &target, &Se2::identity()).unwrap();
+    let (dt, dr) = pose_error(&reg.target_from_source, &truth);
+    assert!(dt < 1e-9 && dr < 1e-9, "error {dt} m, {dr} rad, {reg:?}");
+    assert!(reg.converged);
+    assert!(reg.rmse_m < 1e-9);
+    assert!(reg.inliers > 600, "{} inliers", reg.inliers);
+}
+
+#[test]
+fn recovers_the_transform_between_scans_from_two_poses() {
+    // different beams hit different wall points: a real re-sampling, not a copy
+    let world = common::room();
+    let a = Se2::new(0.0, 0.0, 0.0);
+    let b = Se2::new(0.4, 0.2, -0.15);
+    let target = world.scan(&a, 1080, TAU, 30.0);
+    let source = world.scan(&b, 1080, TAU, 30.0);
+    let truth = a.inverse().compose(&b);
+    let reg = icp().register(&source, &target, &Se2::identity()).unwrap();
+    let (dt, dr) = pose_error(&reg.target_from_source, &truth);
+    assert!(dt < 1e-4 && dr < 1e-4, "error {dt} m, {dr} rad");
+    let info = &reg.information;
+    assert!(info.is_square() && info.nrows() == 3 && (info - info.transpose()).norm() < 1e-6);
+    assert!(info.clone().symmetric_eigen().eigenvalues.min() > 0.0);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig {
+        cases: 32,
+        rng_seed: RngSeed::Fixed(0x1c92d),
+        failure_persistence: Some(Box::new(FileFailurePersistence::WithSource("proptest-regressions"))),
+        ..ProptestConfig::default()
+    })]
+
+    /// Transforms within ±0.25 m and ±0.15 rad (8.6°) of the identity guess are recovered from
+    /// 180° CARMEN-like scans with 1 cm noise.
+    #[test]
+    fn recovers_bounded_transforms(
+        x in -0.25f64..0.25, y in -0.25f64..0.25, th in -0.15f64..0.15,
+        seed in 0u64..1000,
+    ) {
+        let world = common::room();
+        let a = Se2::new(0.5, 0.0, 0.3);
+        let b = a.compose(&Se2::new(x, y, th));
+        let mut rng = slam_testkit::rng(seed);
+        let target = common::noisy(&world.scan(&a, 361, TAU, 30.0), 0.01, &mut rng);
+        let source = common::noisy(&world.scan(&b, 181, PI, 30.0), 0.01, &mut rng);
+        let truth = a.inverse().compose(&b);
+        let reg = icp().register(&source, &target, &Se2::identity()).unwrap();
+        let (dt, dr) = pose_error(&reg.target_from_source, &truth);
+        prop_assert!(dt < 0.01 && dr < 0.005, "error {} m, {} rad", dt, dr);
+    }
+}
+
+#[test]
+fn residual_jacobian_matches_finite_differences() {
+    let mut rng = slam_testkit::rng(7);
+    use rand::Rng;
+    for _ in 0..200 {
+        let mut u = |s: f64| (rng.random::<f64>() * 2.0 - 1.0) * s;
+        let pose = Se2::new(u(3.0), u(3.0), u(PI));
+        let p = Point2::new(u(5.0), u(5.0));
+        let q = Point2::new(u(5.0), u(5.0));
+        let a = u(PI);
+        let n = Vector2::new(a.cos(), a.sin());
+        let (_, j) = point_to_line_residual(&pose, &p, &q, &n);
+        let h = 1e-6;
+        for k in 0..3 {
+            let mut d = Vector3::zeros();
+            d[k] = h;
+            let (rp, _) = point_to_line_residual(&pose.compose(&Se2::exp(&d)), &p, &q, &n);
+            let (rm, _) = point_to_line_residual(&pose.compose(&Se2::exp(&-d)), &p, &q, &n);
+            let fd = (rp - rm) / (2.0 * h);
+            assert!((fd - j[k]).abs() < 1e-6 * (1.0 + fd.abs()), "column {k}: {fd} vs {}", j[k]);
+        }
+    }
+}
+
+#[test]
+fn a_corridor_is_degenerate_along_its_axis_and_the_pose_keeps_the_guess_there() {
+    let world = common::corridor();
+    let a = Se2::new(0.0, 0.0, 0.0);
+    let b = Se2::new(0.5, 0.2, 0.05);
+    let target = world.scan(&a, 1080, TAU, 30.0);
+    let source = world.scan(&b, 1080, TAU, 30.0);
+    let truth = a.inverse().compose(&b);
+    let guess = Se2::new(0.1, 0.0, 0.0); // x off by 0.4 m: nothing in a corridor can tell
+    let map = LineMap::new(&target, &IcpConfig::default()).unwrap();
+    let out = icp().align(&source, &map, &guess, 1.0, 0.1).unwrap();
+    assert_eq!(out.degenerate_directions.len(), 1, "{:?}", out.degenerate_directions);
+    let d = out.degenerate_directions[0];
+    // the unconstrained direction is the corridor's axis, seen from the source's frame
+    let axis_in_source = b.rotation().inverse_act(&Vector2::new(1.0, 0.0));
+    let along = Vector2::new(d.x, d.y).normalize().dot(&axis_in_source).abs();
+    assert!(along > 0.99, "degenerate direction {d:?}");
+    assert!(out.eigen_ratio < 1e-3, "eigen ratio {}", out.eigen_ratio);
+    // the constrained parts are recovered: lateral offset and heading
+    let est = out.registration.target_from_source;
+    assert!((est.translation().y - truth.translation().y).abs() < 0.02, "{est:?}");
+    assert!((est.angle_rad() - truth.angle_rad()).abs() < 1e-3, "{est:?}");
+    // and the pose did not slide along the axis (it stays near the guess, not the truth)
+    assert!((est.translation().x - guess.translation().x).abs() < 0.05, "{est:?}");
+
+    // in a room, the same ICP reports no degenerate direction
+    let room = common::room();
+    let t = room.scan(&a, 1080, TAU, 30.0);
+    let s = room.scan(&b, 1080, TAU, 30.0);
+    let out = icp().align(&s, &LineMap::new(&t, &IcpConfig::default()).unwrap(), &guess, 1.0, 0.1);
+    assert!(out.unwrap().degenerate_directions.is_empty());
+}
+
+#[test]
+fn bad_input_is_an_error_not_a_panic() {
+    let world = common::room();
+    let target = world.scan(&Se2::identity(), 360, TAU, 30.0);
+    let mut source = target.clone();
+    source[17] = Point2::new(f64::NAN, 0.0);
+    let err = icp().register(&source, &target, &Se2::identity()).unwrap_err();
+    assert!(matches!(err, LidarError::NonFinitePoint { index: 17, .. }), "{err}");
+    let err = icp().register(&target[..3], &target, &Se2::identity()).unwrap_err();
+    assert!(matches!(err, LidarError::TooFewPoints { .. }), "{err}");
+    // the scans do not overlap at all: too few correspondences
+    let far = Se2::new(100.0, 0.0, 0.0);
+    let err = icp().register(&target, &target, &far).unwrap_err();
+    assert!(matches!(err, LidarError::TooFewCorrespondences { .. }), "{err}");
+    let bad = IcpConfig { normal_neighbours: 1, ..IcpConfig::default() };
+    assert!(PointToLineIcp::new(bad).is_err());
+}
+
+#[test]
+fn the_same_input_gives_the_same_bits() {
+    let world = common::room();
+    let mut rng = slam_testkit::rng(3);
+    let target = common::noisy(&world.scan(&Se2::identity(), 361, TAU, 30.0), 0.01, &mut rng);
+    let source =
+        common::noisy(&world.scan(&Se2::new(0.2, 0.1, 0.05), 181, PI, 30.0), 0.01, &mut rng);
+    let a = icp().register(&source, &target, &Se2::identity()).unwrap();
+    let b = icp().register(&source, &target, &Se2::identity()).unwrap();
+    assert_eq!(a, b);
+}
