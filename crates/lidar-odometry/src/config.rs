@@ -45,7 +45,8 @@ pub struct IcpConfig {
     pub kernel_scale_m: f64,
     /// Degeneracy test: a direction of the Gauss-Newton matrix (rotation scaled by the RMS
     /// point range) whose eigenvalue is below this fraction of the largest is not updated.
-    /// Default 0.02.
+    /// Default 0.002 (a 2 m wide corridor seen to 30 m gives about 1e-4; a 20 m hall seen
+    /// from a corner, 1e-2).
     pub degeneracy_eigen_ratio: f64,
     /// Floor of the residual standard deviation σ used for the information matrix (m).
     /// Default 0.01.
@@ -64,7 +65,7 @@ impl Default for IcpConfig {
             max_line_eigen_ratio: 0.1,
             max_correspondence_distance_m: 1.0,
             kernel_scale_m: 0.1,
-            degeneracy_eigen_ratio: 0.02,
+            degeneracy_eigen_ratio: 0.002,
             min_residual_sigma_m: 0.01,
         }
     }
@@ -161,7 +162,8 @@ pub struct OdometryConfig {
     /// `‖t‖ + 2 r sin(θ/2)` (m); KISS-ICP uses the sensor's maximum range. Default 10.
     pub model_range_m: f64,
     /// Floor of the adaptive σ (m), so that a few perfect predictions cannot shrink the
-    /// correspondence distance 3σ below the map's noise. Default 0.03.
+    /// correspondence distance 3σ (and the kernel scale σ/3) below the map's noise.
+    /// Default 0.05.
     pub min_sigma_m: f64,
     /// Ceiling of the adaptive σ (m). Default 1.0.
     pub max_sigma_m: f64,
@@ -186,7 +188,7 @@ impl Default for OdometryConfig {
             initial_sigma_m: 0.3,
             min_motion_m: 0.05,
             model_range_m: 10.0,
-            min_sigma_m: 0.03,
+            min_sigma_m: 0.05,
             max_sigma_m: 1.0,
             min_inlier_ratio: 0.25,
             icp: IcpConfig::default(),
