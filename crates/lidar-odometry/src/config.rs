@@ -309,13 +309,15 @@ pub struct LoopClosureConfig {
     /// Grid side for downsampling the query scan (m). Default 0.05.
     pub query_voxel_m: f64,
     /// Correlative score (mean likelihood of the query points, in [0, 1]) a match needs.
-    /// Default 0.6.
+    /// Default 0.75 (in the tests a right match scores 0.88 and a look-alike room sharing
+    /// its outer walls 0.67).
     pub min_score: f64,
     /// Correspondence distance of the ICP refinement (m). Default 0.3.
     pub refine_max_distance_m: f64,
     /// Robust-kernel scale of the ICP refinement (m). Default 0.05.
     pub refine_kernel_m: f64,
-    /// The refinement's inliers over the query's points must reach this. Default 0.6.
+    /// The refinement's inliers over the query's points must reach this. Default 0.8
+    /// (right match 0.94, look-alike 0.72 in the tests).
     pub min_inlier_ratio: f64,
     /// The refinement's inlier RMSE must stay below this (m). Default 0.05.
     pub max_rmse_m: f64,
@@ -345,10 +347,10 @@ impl Default for LoopClosureConfig {
             angular_step_rad: 0.01,
             coarse_factor: 8,
             query_voxel_m: 0.05,
-            min_score: 0.6,
+            min_score: 0.75,
             refine_max_distance_m: 0.3,
             refine_kernel_m: 0.05,
-            min_inlier_ratio: 0.6,
+            min_inlier_ratio: 0.8,
             max_rmse_m: 0.05,
             max_refine_shift_m: 0.2,
             information_scale: 0.1,

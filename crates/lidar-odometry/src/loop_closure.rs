@@ -1,0 +1,288 @@
+//! Loop closure: candidates from the query's estimate and uncertainty, verified by correlative
+//! scan-to-submap matching with a score threshold, then refined by ICP and checked again.
+
+use nalgebra::{DMatrix, Matrix2, Point2};
+use slam_core::stages::LoopClosure;
+use slam_core::{LieGroup, LoopCloser, Se2, Timestamp};
+
+use crate::config::LoopClosureConfig;
+use crate::correlative::{LikelihoodGrid, SearchWindow, correlative_match};
+use crate::error::{LidarError, check_finite};
+use crate::grid::voxel_downsample;
+use crate::icp::{LineMap, PointToLineIcp};
+
+#[derive(Clone, Debug, PartialEq)]
+struct StoredKeyframe {
+    id: u64,
+    stamp: Timestamp,
+    points: Vec<Point2<f64>>,
+    pose: Se2,
+}
+
+/// What became of one verified candidate (for diagnostics and tests).
+#[derive(Clone, Debug, PartialEq)]
+pub struct CandidateReport {
+    /// The candidate keyframe (the submap's anchor).
+    pub matched: u64,
+    /// The correlative score (mean likelihood, `[0, 1]`), if the search ran.
+    pub score: Option<f64>,
+    /// The refinement's inlier ratio, if it ran.
+    pub inlier_ratio: Option<f64>,
+    /// The refinement's RMSE (m), if it ran.
+    pub rmse_m: Option<f64>,
+    /// `None` when accepted, else why it was rejected.
+    pub rejected: Option<String>,
+}
+
+/// Loop-closure detection and verification ([`LoopCloser`] for 2-D keyframes).
+///
+/// **Candidates** for a query keyframe are the older keyframes (not among the
+/// `skip_recent_keyframes` before it) whose estimated position lies within
+/// `r = min(search_radius_m + k σ, max_search_radius_m)` of the query's, where `σ²` is the
+/// largest eigenvalue of the position block of the query's covariance (`k =
+/// uncertainty_sigmas`; `σ = 0` without one). They are taken nearest first, at most
+/// `max_candidates`, no two anchors within `submap_keyframes` of each other.
+///
+/// **Verification** of a candidate `c`: its submap is the keyframes `c ± submap_keyframes`
+/// (eligible ones only) in `c`'s frame; the query's points are matched against the submap's
+/// likelihood grid by [`correlative_match`] around the prior `T̂ = X_c⁻¹ X_q` within
+/// `max(search_linear_m, kσ)` (at most 3 `search_linear_m`) and `max(search_angular_rad, kσ_θ)`;
+/// a score below `min_score` rejects it. The best pose is refined by point-to-line ICP against
+/// the submap, which must keep `min_inlier_ratio` of the query's points within
+/// `refine_max_distance_m`, an RMSE below `max_rmse_m`, no degenerate direction, and stay
+/// within `max_refine_shift_m` of the correlative pose. The closure's information is the
+/// refinement's `JᵀWJ/σ²` times `information_scale`.
+#[derive(Debug)]
+pub struct LoopDetector {
+    config: LoopClosureConfig,
+    icp: PointToLineIcp,
+    keyframes: Vec<StoredKeyframe>,
+    last_reports: Vec<CandidateReport>,
+}
+
+impl LoopDetector {
+    /// A detector with the given configuration (checked).
+    pub fn new(config: LoopClosureConfig) -> Result<Self, LidarError> {
+        config.validate()?;
+        let icp = PointToLineIcp::new(config.icp.clone())?;
+        Ok(Self { config, icp, keyframes: Vec::new(), last_reports: Vec::new() })
+    }
+    /// The configuration.
+    pub fn config(&self) -> &LoopClosureConfig {
+        &self.config
+    }
+    /// Number of keyframes held.
+    pub fn len(&self) -> usize {
+        self.keyframes.len()
+    }
+    /// Whether no keyframe was added.
+    pub fn is_empty(&self) -> bool {
+        self.keyframes.is_empty()
+    }
+    /// The current pose estimate of a keyframe.
+    pub fn pose(&self, id: u64) -> Option<Se2> {
+        self.index(id).map(|i| self.keyframes[i].pose)
+    }
+    /// What the last [`LoopCloser::detect`] made of each candidate it verified.
+    pub fn last_reports(&self) -> &[CandidateReport] {
+        &self.last_reports
+    }
+
+    fn index(&self, id: u64) -> Option<usize> {
+        self.keyframes.binary_search_by_key(&id, |k| k.id).ok()
+    }
+
+    /// `(position σ, heading σ)` from a 3×3 covariance.
+    fn sigmas(cov: &DMatrix<f64>) -> Result<(f64, f64), LidarError> {
+        if cov.nrows() != 3 || cov.ncols() != 3 || cov.iter().any(|v| !v.is_finite()) {
+            return Err(LidarError::NonFinite {
+                what: "loop-search uncertainty (a finite 3×3 covariance)",
+            });
+        }
+        let block = Matrix2::new(cov[(0, 0)], cov[(0, 1)], cov[(1, 0)], cov[(1, 1)]);
+        let l = block.symmetric_eigen().eigenvalues.max().max(0.0);
+        Ok((l.sqrt(), cov[(2, 2)].max(0.0).sqrt()))
+    }
+
+    fn verify(
+        &self,
+        qi: usize,
+        ci: usize,
+        last_eligible: usize,
+        sigma_xy: f64,
+        sigma_th: f64,
+    ) -> (CandidateReport, Option<LoopClosure<Se2>>) {
+        let cfg = &self.config;
+        let q = &self.keyframes[qi];
+        let c = &self.keyframes[ci];
+        let mut report = CandidateReport {
+            matched: c.id,
+            score: None,
+            inlier_ratio: None,
+            rmse_m: None,
+            rejected: None,
+        };
+        let lo = ci.saturating_sub(cfg.submap_keyframes);
+        let hi = (ci + cfg.submap_keyframes).min(last_eligible);
+        let c_inv = c.pose.inverse();
+        let mut submap = Vec::new();
+        for k in &self.keyframes[lo..=hi] {
+            let c_from_k = c_inv.compose(&k.pose);
+            submap.extend(k.points.iter().map(|p| c_from_k.transform_point(p)));
+        }
+        let submap = voxel_downsample(&submap, cfg.grid_resolution_m);
+        let k = cfg.uncertainty_sigmas;
+        let window = SearchWindow {
+            linear_m: cfg.search_linear_m.max(k * sigma_xy).min(3.0 * cfg.search_linear_m),
+            angular_rad: cfg.search_angular_rad.max(k * sigma_th).min(std::f64::consts::PI),
+            angular_step_rad: cfg.angular_step_rad,
+            coarse_factor: cfg.coarse_factor,
+        };
+        let prior = c_inv.compose(&q.pose);
+        let grid = LikelihoodGrid::new(
+            &submap,
+            cfg.grid_resolution_m,
+            cfg.likelihood_sigma_m,
+            window.linear_m,
+        );
+        let Some(found) = correlative_match(&grid, &q.points, &prior, &window) else {
+            report.rejected = Some("the query has no points".into());
+            return (report, None);
+        };
+        report.score = Some(found.score);
+        if found.score < cfg.min_score {
+            report.rejected =
+                Some(format!("correlative score {:.3} below {}", found.score, cfg.min_score));
+            return (report, None);
+        }
+        let refined = LineMap::new(&submap, &cfg.icp).and_then(|map| {
+            self.icp.align(
+                &q.points,
+                &map,
+                &found.pose,
+                cfg.refine_max_distance_m,
+                cfg.refine_kernel_m,
+            )
+        });
+        let out = match refined {
+            Ok(out) => out,
+            Err(e) => {
+                report.rejected = Some(format!("ICP refinement failed: {e}"));
+                return (report, None);
+            }
+        };
+        let reg = &out.registration;
+        let ratio = reg.inliers as f64 / q.points.len() as f64;
+        report.inlier_ratio = Some(ratio);
+        report.rmse_m = Some(reg.rmse_m);
+        let shift = found.pose.inverse().compose(&reg.target_from_source).translation().norm();
+        let rejected = if ratio < cfg.min_inlier_ratio {
+            Some(format!("inlier ratio {ratio:.3} below {}", cfg.min_inlier_ratio))
+        } else if reg.rmse_m > cfg.max_rmse_m {
+            Some(format!("refinement RMSE {:.4} m above {}", reg.rmse_m, cfg.max_rmse_m))
+        } else if !out.degenerate_directions.is_empty() {
+            Some("degenerate geometry: the closure would not fix every direction".into())
+        } else if shift > cfg.max_refine_shift_m {
+            Some(format!("refinement moved {shift:.3} m from the correlative match"))
+        } else {
+            None
+        };
+        if rejected.is_some() {
+            report.rejected = rejected;
+            return (report, None);
+        }
+        let closure = LoopClosure {
+            query: q.id,
+            matched: c.id,
+            matched_from_query: reg.target_from_source,
+            information: &reg.information * cfg.information_scale,
+            score: found.score,
+        };
+        (report, Some(closure))
+    }
+}
+
+impl LoopCloser for LoopDetector {
+    type Error = LidarError;
+    type Point = Point2<f64>;
+    type Pose = Se2;
+
+    /// Stores the keyframe's points, downsampled to `query_voxel_m`. Ids must increase.
+    fn add_keyframe(
+        &mut self,
+        id: u64,
+        stamp: Timestamp,
+        points: &[Point2<f64>],
+        world_from_sensor: &Se2,
+    ) -> Result<(), LidarError> {
+        check_finite("keyframe", points)?;
+        if !world_from_sensor.to_xytheta().iter().all(|v| v.is_finite()) {
+            return Err(LidarError::NonFinite { what: "keyframe pose" });
+        }
+        if let Some(last) = self.keyframes.last()
+            && id <= last.id
+        {
+            return Err(LidarError::KeyframeOrder { id, last: last.id });
+        }
+        self.keyframes.push(StoredKeyframe {
+            id,
+            stamp,
+            points: voxel_downsample(points, self.config.query_voxel_m),
+            pose: *world_from_sensor,
+        });
+        Ok(())
+    }
+
+    /// Unknown ids are ignored.
+    fn update_poses(&mut self, poses: &[(u64, Se2)]) {
+        for (id, pose) in poses {
+            if let Some(i) = self.index(*id) {
+                self.keyframes[i].pose = *pose;
+            }
+        }
+    }
+
+    fn detect(
+        &mut self,
+        query: u64,
+        uncertainty: Option<&DMatrix<f64>>,
+    ) -> Result<Vec<LoopClosure<Se2>>, LidarError> {
+        self.last_reports.clear();
+        let qi = self.index(query).ok_or(LidarError::UnknownKeyframe { id: query })?;
+        let (sigma_xy, sigma_th) = match uncertainty {
+            Some(cov) => Self::sigmas(cov)?,
+            None => (0.0, 0.0),
+        };
+        let cfg = &self.config;
+        let Some(last_eligible) = qi.checked_sub(cfg.skip_recent_keyframes + 1) else {
+            return Ok(Vec::new());
+        };
+        let radius =
+            (cfg.search_radius_m + cfg.uncertainty_sigmas * sigma_xy).min(cfg.max_search_radius_m);
+        let q = self.keyframes[qi].pose.translation();
+        let mut near: Vec<(f64, usize)> = self.keyframes[..=last_eligible]
+            .iter()
+            .enumerate()
+            .map(|(i, k)| ((k.pose.translation() - q).norm(), i))
+            .filter(|(d, _)| *d <= radius)
+            .collect();
+        near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let mut anchors: Vec<usize> = Vec::new();
+        for (_, i) in near {
+            if anchors.len() >= cfg.max_candidates {
+                break;
+            }
+            if anchors.iter().all(|a| a.abs_diff(i) > cfg.submap_keyframes) {
+                anchors.push(i);
+            }
+        }
+        let mut closures = Vec::new();
+        for ci in anchors {
+            let (report, closure) = self.verify(qi, ci, last_eligible, sigma_xy, sigma_th);
+            self.last_reports.push(report);
+            closures.extend(closure);
+        }
+        closures.sort_by(|a, b| b.score.total_cmp(&a.score).then(a.matched.cmp(&b.matched)));
+        Ok(closures)
+    }
+}

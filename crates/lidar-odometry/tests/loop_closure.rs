@@ -1,0 +1,154 @@
+//! Loop closure: a right candidate is accepted with the right relative pose, a similar-looking
+//! but different place is rejected, candidates follow the estimate and its uncertainty.
+
+mod common;
+
+use std::f64::consts::TAU;
+
+use lidar_odometry::{LidarError, LoopClosureConfig, LoopDetector, World};
+use nalgebra::{DMatrix, Point2};
+use slam_core::{LieGroup, LoopCloser, Se2, Timestamp};
+
+fn config() -> LoopClosureConfig {
+    LoopClosureConfig { skip_recent_keyframes: 5, ..LoopClosureConfig::default() }
+}
+
+/// A different room of the same size: the same outer rectangle and pillar as
+/// [`common::room`]'s bounding box, but no alcove, no cut corner and other furniture.
+fn look_alike() -> World {
+    let mut w = World::new();
+    w.add_box(-4.0, -3.0, 6.0, 3.0);
+    w.add_box(1.0, 0.5, 1.6, 1.1);
+    w.add_box(3.0, -2.0, 3.4, -1.0);
+    w.add_segment(Point2::new(-4.0, 0.5), Point2::new(-2.5, 0.5));
+    w
+}
+
+/// Keyframes 0..20 along the room with their true poses, then ten elsewhere (another room far
+/// away), so that the room's keyframes are old enough to be candidates.
+fn detector_with_room(cfg: LoopClosureConfig) -> (LoopDetector, Vec<Se2>) {
+    let room = common::room();
+    let mut far = World::new();
+    far.add_box(96.0, -3.0, 104.0, 3.0).add_box(99.0, 0.0, 99.5, 1.0);
+    let mut det = LoopDetector::new(cfg).unwrap();
+    let mut rng = slam_testkit::rng(21);
+    let mut poses = Vec::new();
+    for i in 0..30u64 {
+        let (world, pose) = if i < 20 {
+            (
+                &room,
+                Se2::new(
+                    -2.5 + 0.4 * i as f64,
+                    -0.8 + 0.05 * i as f64,
+                    0.1 * (i as f64 * 0.7).sin(),
+                ),
+            )
+        } else {
+            (&far, Se2::new(97.0 + 0.3 * (i - 20) as f64, -1.0, 0.0))
+        };
+        let scan =
+            common::noisy(&world.scan(&pose, 181, std::f64::consts::PI, 30.0), 0.01, &mut rng);
+        det.add_keyframe(i, Timestamp::from_nanos(i as i64 * 1_000_000_000), &scan, &pose).unwrap();
+        poses.push(pose);
+    }
+    (det, poses)
+}
+
+#[test]
+fn a_right_candidate_is_accepted_with_the_right_relative_pose() {
+    let (mut det, poses) = detector_with_room(config());
+    let truth = Se2::new(0.6, -0.2, 0.3); // facing back along the room
+    let mut rng = slam_testkit::rng(22);
+    let scan = common::noisy(
+        &common::room().scan(&truth, 181, std::f64::consts::PI, 30.0),
+        0.01,
+        &mut rng,
+    );
+    // the estimate has drifted by 0.5 m and 8°
+    let estimate = truth.compose(&Se2::new(0.4, -0.3, 0.14));
+    det.add_keyframe(100, Timestamp::from_nanos(200_000_000_000), &scan, &estimate).unwrap();
+    let closures = det.detect(100, None).unwrap();
+    assert!(!closures.is_empty(), "no closure: {:?}", det.last_reports());
+    for c in &closures {
+        let expect = poses[c.matched as usize].inverse().compose(&truth);
+        let d = expect.inverse().compose(&c.matched_from_query);
+        assert!(
+            d.translation().norm() < 0.02 && d.angle_rad().abs() < 0.005,
+            "closure {c:?} off by {d:?}"
+        );
+        assert_eq!(c.query, 100);
+        assert!(c.score >= config().min_score);
+        let info = &c.information;
+        assert_eq!((info.nrows(), info.ncols()), (3, 3));
+        assert!(info.clone().symmetric_eigen().eigenvalues.min() > 0.0);
+    }
+}
+
+#[test]
+fn a_similar_looking_but_different_place_is_rejected() {
+    let (mut det, _) = detector_with_room(config());
+    // the robot is in the look-alike room, but its estimate puts it right in the first room
+    let truth = Se2::new(0.6, -0.2, 0.3);
+    let mut rng = slam_testkit::rng(23);
+    let scan =
+        common::noisy(&look_alike().scan(&truth, 181, std::f64::consts::PI, 30.0), 0.01, &mut rng);
+    det.add_keyframe(100, Timestamp::from_nanos(200_000_000_000), &scan, &truth).unwrap();
+    let closures = det.detect(100, None).unwrap();
+    assert!(closures.is_empty(), "false closure accepted: {closures:?} {:?}", det.last_reports());
+    let reports = det.last_reports();
+    assert!(!reports.is_empty(), "the candidates were not even tried");
+    assert!(reports.iter().all(|r| r.rejected.is_some()), "{reports:?}");
+}
+
+#[test]
+fn candidates_follow_the_estimate_and_its_uncertainty() {
+    let (mut det, _) = detector_with_room(config());
+    let truth = Se2::new(0.6, -0.2, 0.3);
+    let scan = common::room().scan(&truth, 181, std::f64::consts::PI, 30.0);
+    // the estimate is 8 m off: outside the default 3 m window, so nothing is tried
+    let estimate = Se2::new(0.6, 7.8, 2.0);
+    det.add_keyframe(100, Timestamp::from_nanos(200_000_000_000), &scan, &estimate).unwrap();
+    assert!(det.detect(100, None).unwrap().is_empty());
+    assert!(det.last_reports().is_empty());
+    // with a 2 m position σ, the window grows to 3 + 3·2 m: candidates are tried
+    let cov = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![4.0, 4.0, 0.01]));
+    det.detect(100, Some(&cov)).unwrap();
+    assert!(!det.last_reports().is_empty());
+    // the most recent keyframes are never candidates, and the far room is not near
+    assert!(det.last_reports().iter().all(|r| r.matched < 20), "{:?}", det.last_reports());
+    // a pose update moves the candidates: put the whole room where the estimate is
+    let moved: Vec<_> =
+        (0..20u64).map(|i| (i, Se2::new(0.0, 8.0, 0.0).compose(&det.pose(i).unwrap()))).collect();
+    det.update_poses(&moved);
+    let closures = det.detect(100, None).unwrap();
+    assert!(!det.last_reports().is_empty());
+    drop(closures);
+}
+
+#[test]
+fn bad_input_is_an_error() {
+    let (mut det, _) = detector_with_room(config());
+    assert!(matches!(det.detect(77, None), Err(LidarError::UnknownKeyframe { id: 77 })));
+    let err = det.add_keyframe(3, Timestamp::from_nanos(0), &[], &Se2::identity()).unwrap_err();
+    assert!(matches!(err, LidarError::KeyframeOrder { id: 3, last: 29 }), "{err}");
+    let bad = DMatrix::from_element(2, 2, 1.0);
+    assert!(det.detect(29, Some(&bad)).is_err());
+    let nan = [Point2::new(f64::NAN, 1.0)];
+    assert!(det.add_keyframe(40, Timestamp::from_nanos(0), &nan, &Se2::identity()).is_err());
+    let cfg = LoopClosureConfig { min_score: 2.0, ..LoopClosureConfig::default() };
+    assert!(LoopDetector::new(cfg).is_err());
+}
+
+#[test]
+fn detection_is_deterministic() {
+    let run = || {
+        let (mut det, _) = detector_with_room(config());
+        let truth = Se2::new(0.6, -0.2, 0.3);
+        let scan = common::room().scan(&truth, 181, std::f64::consts::PI, 30.0);
+        let estimate = truth.compose(&Se2::new(0.3, 0.2, -0.1));
+        det.add_keyframe(100, Timestamp::from_nanos(1), &scan, &estimate).unwrap();
+        det.detect(100, None).unwrap()
+    };
+    assert_eq!(run(), run());
+    let _ = TAU;
+}
