@@ -167,8 +167,8 @@ pub struct OdometryConfig {
     pub min_sigma_m: f64,
     /// Ceiling of the adaptive σ (m). Default 1.0.
     pub max_sigma_m: f64,
-    /// A registration whose inliers are fewer than this fraction of the scan's points is not
-    /// trusted: the motion guess is used instead. Default 0.25.
+    /// A registration whose inliers are fewer than this fraction of the scan's line-like
+    /// points is not trusted: the motion guess is used instead. Default 0.25.
     pub min_inlier_ratio: f64,
     /// The ICP used against the local map.
     pub icp: IcpConfig,

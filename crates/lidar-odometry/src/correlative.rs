@@ -81,30 +81,37 @@ impl LikelihoodGrid {
             cells[iy as usize * self.width + ix as usize]
         }
     }
-    /// `L_F(c) = max_{0≤a,b<F} L(c + (a, b))`, separably.
+    /// `L_F(c) = max_{0≤a,b<F} L(c + (a, b))`, separably and by doubling: the max over
+    /// `[x, x + 2k)` is the max of those over `[x, x + k)` and `[x + k, x + 2k)`, so `F` is
+    /// rounded up to a power of two (a larger window still bounds the block).
     fn max_pooled(&self, f: usize) -> Vec<f32> {
         let (w, h) = (self.width, self.height);
-        let mut rows = vec![0.0f32; w * h];
-        for y in 0..h {
-            for x in 0..w {
-                let mut m = 0.0f32;
-                for a in 0..f.min(w - x) {
-                    m = m.max(self.cells[y * w + x + a]);
+        let mut cur = self.cells.clone();
+        let mut next = vec![0.0f32; w * h];
+        let mut k = 1;
+        while k < f {
+            for y in 0..h {
+                let row = y * w;
+                for x in 0..w {
+                    let b = if x + k < w { cur[row + x + k] } else { 0.0 };
+                    next[row + x] = cur[row + x].max(b);
                 }
-                rows[y * w + x] = m;
             }
+            std::mem::swap(&mut cur, &mut next);
+            k *= 2;
         }
-        let mut out = vec![0.0f32; w * h];
-        for y in 0..h {
-            for x in 0..w {
-                let mut m = 0.0f32;
-                for b in 0..f.min(h - y) {
-                    m = m.max(rows[(y + b) * w + x]);
+        let mut k = 1;
+        while k < f {
+            for y in 0..h {
+                for x in 0..w {
+                    let b = if y + k < h { cur[(y + k) * w + x] } else { 0.0 };
+                    next[y * w + x] = cur[y * w + x].max(b);
                 }
-                out[y * w + x] = m;
             }
+            std::mem::swap(&mut cur, &mut next);
+            k *= 2;
         }
-        out
+        cur
     }
 }
 

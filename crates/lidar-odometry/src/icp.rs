@@ -189,6 +189,8 @@ pub struct IcpOutcome {
     pub degenerate_directions: Vec<Vector3<f64>>,
     /// The smallest over the largest eigenvalue of the scaled Gauss-Newton matrix.
     pub eigen_ratio: f64,
+    /// How many source points were line-like and so took part (the inliers are among them).
+    pub source_used: usize,
 }
 
 /// Accumulated normal equations of one association pass.
@@ -370,6 +372,7 @@ impl PointToLineIcp {
             },
             degenerate_directions: degenerate,
             eigen_ratio,
+            source_used: source.len(),
         })
     }
 }

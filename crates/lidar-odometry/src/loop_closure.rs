@@ -130,7 +130,7 @@ impl LoopDetector {
             let c_from_k = c_inv.compose(&k.pose);
             submap.extend(k.points.iter().map(|p| c_from_k.transform_point(p)));
         }
-        let submap = voxel_downsample(&submap, cfg.grid_resolution_m);
+        let mut submap = voxel_downsample(&submap, cfg.grid_resolution_m);
         let k = cfg.uncertainty_sigmas;
         let window = SearchWindow {
             linear_m: cfg.search_linear_m.max(k * sigma_xy).min(3.0 * cfg.search_linear_m),
@@ -139,6 +139,12 @@ impl LoopDetector {
             coarse_factor: cfg.coarse_factor,
         };
         let prior = c_inv.compose(&q.pose);
+        // only the part of the submap the query can reach from anywhere in the window
+        let reach = q.points.iter().map(|p| p.coords.norm()).fold(0.0, f64::max)
+            + window.linear_m
+            + 3.0 * cfg.likelihood_sigma_m;
+        let centre = prior.translation();
+        submap.retain(|p| (p.coords - centre).norm() <= reach);
         let grid = LikelihoodGrid::new(
             &submap,
             cfg.grid_resolution_m,

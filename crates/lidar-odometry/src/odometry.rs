@@ -225,13 +225,11 @@ impl LaserOdometry for LidarOdometry {
         let prediction = last_pose.compose(&delta);
         let sigma = self.threshold.sigma_m();
         let min_ratio = self.config.min_inlier_ratio;
-        let n_scan = scan.len().max(1) as f64;
+        let ratio_of = |o: &IcpOutcome| o.registration.inliers as f64 / o.source_used.max(1) as f64;
         let outcome = match &self.map {
             Some(map) => {
                 let first = self.icp.align(&scan, map, &prediction, 3.0 * sigma, sigma / 3.0);
-                let weak = first
-                    .as_ref()
-                    .map_or(true, |o| (o.registration.inliers as f64 / n_scan) < min_ratio);
+                let weak = first.as_ref().map_or(true, |o| ratio_of(o) < min_ratio);
                 // The prediction was worse than the statistics said (a sudden turn): once more
                 // with the widest threshold, from the same prediction.
                 let wide = self.config.max_sigma_m;
@@ -245,13 +243,11 @@ impl LaserOdometry for LidarOdometry {
         };
         let (pose, registration, fallback_reason) = match outcome {
             Ok(out) => {
-                let ratio = out.registration.inliers as f64 / n_scan;
+                let ratio = ratio_of(&out);
                 if ratio < min_ratio {
                     let reason = format!(
-                        "{} of {} points matched (ratio {ratio:.2} below {}); kept the prediction",
-                        out.registration.inliers,
-                        scan.len(),
-                        self.config.min_inlier_ratio
+                        "too few inliers: {} of {} line-like points (ratio {ratio:.2} below {}); kept the prediction",
+                        out.registration.inliers, out.source_used, self.config.min_inlier_ratio
                     );
                     self.last_outcome = None;
                     (prediction, None, Some(reason))
