@@ -35,7 +35,8 @@ pub struct IcpConfig {
     /// Neighbours farther than this are not used for the line fit (m). Default 1.0.
     pub normal_radius_m: f64,
     /// A target point gets a normal only if its neighbourhood is line-like: smallest over
-    /// largest eigenvalue of the neighbours' covariance at most this. Default 0.1.
+    /// largest eigenvalue of the neighbours' covariance at most this. Default 0.5 (0.1 left
+    /// too few points of ACES's sparse 1° scans: local relations error 0.059 m against 0.036).
     pub max_line_eigen_ratio: f64,
     /// Correspondence distance when called through [`slam_core::ScanRegistration`] (m); the
     /// odometry passes its adaptive threshold instead. Default 1.0.
@@ -62,7 +63,7 @@ impl Default for IcpConfig {
             min_correspondences: 10,
             normal_neighbours: 6,
             normal_radius_m: 1.0,
-            max_line_eigen_ratio: 0.1,
+            max_line_eigen_ratio: 0.5,
             max_correspondence_distance_m: 1.0,
             kernel_scale_m: 0.1,
             degeneracy_eigen_ratio: 0.002,
@@ -292,32 +293,33 @@ pub struct LoopClosureConfig {
     pub max_candidates: usize,
     /// Keyframes on each side of a candidate that form its submap. Default 5.
     pub submap_keyframes: usize,
-    /// Grid side of the submap's likelihood grid (m). Default 0.05.
+    /// Grid side of the submap's likelihood grid (m). Default 0.1 (the ICP refinement does the
+    /// fine alignment; 0.05 made the search three times slower on ACES for fewer closures).
     pub grid_resolution_m: f64,
     /// Standard deviation of the likelihood grid's Gaussian around each submap point (m).
-    /// Default 0.05.
+    /// Default 0.1.
     pub likelihood_sigma_m: f64,
     /// Half-width of the correlative search window in x and y around the prior (m). Default 1.
     pub search_linear_m: f64,
     /// Half-width of the correlative search window in heading (rad). Default 0.35 (20°).
     pub search_angular_rad: f64,
-    /// Heading step of the correlative search (rad). Default 0.01.
+    /// Heading step of the correlative search (rad). Default 0.02.
     pub angular_step_rad: f64,
-    /// The coarse level of the two-level search groups this many fine cells per side.
-    /// Default 8.
+    /// The coarse level of the two-level search groups this many fine cells per side (rounded
+    /// up to a power of two). Default 4.
     pub coarse_factor: usize,
     /// Grid side for downsampling the query scan (m). Default 0.05.
     pub query_voxel_m: f64,
     /// Correlative score (mean likelihood of the query points, in [0, 1]) a match needs.
-    /// Default 0.75 (in the tests a right match scores 0.88 and a look-alike room sharing
-    /// its outer walls 0.67).
+    /// Default 0.75 (in the tests a right match scores 0.90 and a look-alike room sharing
+    /// its outer walls 0.69).
     pub min_score: f64,
     /// Correspondence distance of the ICP refinement (m). Default 0.3.
     pub refine_max_distance_m: f64,
     /// Robust-kernel scale of the ICP refinement (m). Default 0.05.
     pub refine_kernel_m: f64,
     /// The refinement's inliers over the query's points must reach this. Default 0.8
-    /// (right match 0.94, look-alike 0.72 in the tests).
+    /// (right match 1.0, look-alike 0.74 in the tests).
     pub min_inlier_ratio: f64,
     /// The refinement's inlier RMSE must stay below this (m). Default 0.05.
     pub max_rmse_m: f64,
@@ -340,12 +342,12 @@ impl Default for LoopClosureConfig {
             max_search_radius_m: 10.0,
             max_candidates: 3,
             submap_keyframes: 5,
-            grid_resolution_m: 0.05,
-            likelihood_sigma_m: 0.05,
+            grid_resolution_m: 0.1,
+            likelihood_sigma_m: 0.1,
             search_linear_m: 1.0,
             search_angular_rad: 0.35,
-            angular_step_rad: 0.01,
-            coarse_factor: 8,
+            angular_step_rad: 0.02,
+            coarse_factor: 4,
             query_voxel_m: 0.05,
             min_score: 0.75,
             refine_max_distance_m: 0.3,

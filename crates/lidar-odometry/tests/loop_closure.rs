@@ -152,3 +152,21 @@ fn detection_is_deterministic() {
     assert_eq!(run(), run());
     let _ = TAU;
 }
+
+#[test]
+fn the_refinement_checks_reject_the_look_alike_even_without_a_score_threshold() {
+    let cfg = LoopClosureConfig { min_score: 0.0, ..config() };
+    let (mut det, _) = detector_with_room(cfg);
+    let truth = Se2::new(0.6, -0.2, 0.3);
+    let mut rng = slam_testkit::rng(23);
+    let scan =
+        common::noisy(&look_alike().scan(&truth, 181, std::f64::consts::PI, 30.0), 0.01, &mut rng);
+    det.add_keyframe(100, Timestamp::from_nanos(200_000_000_000), &scan, &truth).unwrap();
+    let closures = det.detect(100, None).unwrap();
+    assert!(closures.is_empty(), "false closure accepted: {closures:?} {:?}", det.last_reports());
+    assert!(
+        det.last_reports().iter().all(|r| r.inlier_ratio.is_some()),
+        "{:?}",
+        det.last_reports()
+    );
+}
