@@ -1,0 +1,155 @@
+//! Throw-away driver: runs `lidar-odometry`'s front end (no loop closure) over a CARMEN log and
+//! writes the trajectory of every scan as TUM, stamped with the scan's `ipc_timestamp`, for
+//! `slam eval relations`.
+//!
+//! ```text
+//! cargo run -p slam-cli --release --example lidar_odometry -- LOG.clf.bz2 OUT.tum [--no-odom] [--loops] [--config FILE.toml]
+//! ```
+//! Prints one JSON object: scans, keyframes, fallbacks (and their reasons), duration_s, wall_s,
+//! scans_per_s, realtime_factor. `--loops` also runs the loop detector on every keyframe
+//! (without closing the loops: there is no back end here) and counts candidates, closures,
+//! their time and how far each closure is from the odometry's relative pose.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use std::collections::BTreeMap;
+
+use lidar_odometry::{LidarConfig, LidarOdometry, LoopDetector};
+use slam_core::nalgebra::{Point2, Vector3};
+use slam_core::{LaserOdometry, LieGroup, LoopCloser, Se2, Se3, SensorEvent, So3, Trajectory};
+use slam_datasets::{CarmenOptions, carmen_events, write_tum};
+
+fn se2_of(base_from_sensor: &Se3) -> Se2 {
+    let t = base_from_sensor.translation();
+    let r = base_from_sensor.rotation().matrix();
+    Se2::new(t.x, t.y, r[(1, 0)].atan2(r[(0, 0)]))
+}
+
+fn main() -> Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.len() < 2 {
+        bail!("usage: lidar_odometry LOG OUT.tum [--no-odom] [--loops] [--config FILE.toml]");
+    }
+    let log = PathBuf::from(&args[0]);
+    let out = PathBuf::from(&args[1]);
+    let use_odom = !args.iter().any(|a| a == "--no-odom");
+    let loops = args.iter().any(|a| a == "--loops");
+    let config: LidarConfig = match args.iter().position(|a| a == "--config") {
+        Some(i) => {
+            let path = args.get(i + 1).context("--config needs a file")?;
+            toml::from_str(&std::fs::read_to_string(path)?)?
+        }
+        None => LidarConfig::default(),
+    };
+    let events: Vec<SensorEvent> = carmen_events(&log, CarmenOptions::default())?
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("reading {}", log.display()))?;
+    let mut odo = LidarOdometry::new(config.odometry)?;
+    let mut detector = LoopDetector::new(config.loop_closure)?;
+    let mut reasons: BTreeMap<String, usize> = BTreeMap::new();
+    let (mut closures, mut tried, mut loop_s) = (0usize, 0usize, 0.0f64);
+    let mut closure_gaps_m: Vec<f64> = Vec::new();
+    let mut loop_reasons: BTreeMap<String, usize> = BTreeMap::new();
+    let mut traj = Trajectory::new();
+    let (mut scans, mut keyframes, mut fallbacks) = (0usize, 0usize, 0usize);
+    let mut last_odom: Option<Se2> = None;
+    let mut first_t = None;
+    let mut last_t = None;
+    let started = Instant::now();
+    for event in &events {
+        let SensorEvent::Scan(scan) = event else { continue };
+        let points: Vec<Point2<f64>> = scan
+            .scan
+            .points
+            .iter()
+            .map(|p| Point2::new(p.p_in_sensor.x, p.p_in_sensor.y))
+            .collect();
+        let b = se2_of(&scan.base_from_sensor);
+        let guess = match (use_odom, last_odom, scan.odom_from_base) {
+            (true, Some(prev), Some(cur)) => {
+                Some(b.inverse().compose(&prev.inverse().compose(&cur)).compose(&b))
+            }
+            _ => None,
+        };
+        last_odom = scan.odom_from_base;
+        let up = odo.process(scan.scan.stamp, &points, guess.as_ref())?;
+        scans += 1;
+        keyframes += usize::from(up.keyframe);
+        fallbacks += usize::from(up.registration.is_none() && scans > 1);
+        if let Some(r) = &up.fallback_reason {
+            let key: String = r.split([':', '(']).next().unwrap_or("").chars().take(30).collect();
+            *reasons.entry(key).or_insert(0) += 1;
+        }
+        if loops && up.keyframe {
+            let t0 = Instant::now();
+            let id = keyframes as u64;
+            detector.add_keyframe(
+                id,
+                scan.scan.stamp,
+                &odo.preprocess(&points),
+                &up.world_from_sensor,
+            )?;
+            let found = detector.detect(id, None)?;
+            tried += detector.last_reports().len();
+            for r in detector.last_reports() {
+                let key = match (&r.rejected, r.score) {
+                    (None, _) => "accepted".to_string(),
+                    (Some(why), _) if why.starts_with("correlative") => {
+                        format!("score {:.1}", (r.score.unwrap_or(0.0) * 10.0).floor() / 10.0)
+                    }
+                    (Some(why), _) => why.split(' ').take(2).collect::<Vec<_>>().join(" "),
+                };
+                *loop_reasons.entry(key).or_insert(0) += 1;
+            }
+            for c in &found {
+                // how far the closure is from what the odometry says (drift, or a false closure)
+                let odo_rel =
+                    detector.pose(c.matched).map(|m| m.inverse().compose(&up.world_from_sensor));
+                if let Some(o) = odo_rel {
+                    closure_gaps_m
+                        .push(o.inverse().compose(&c.matched_from_query).translation().norm());
+                }
+            }
+            closures += found.len();
+            loop_s += t0.elapsed().as_secs_f64();
+        }
+        let base = up.world_from_sensor.compose(&b.inverse());
+        let xyt = base.to_xytheta();
+        let t = scan.scan.stamp;
+        first_t.get_or_insert(t);
+        if last_t.is_some_and(|l| t <= l) {
+            continue; // a repeated stamp: the relations cannot tell the two apart
+        }
+        last_t = Some(t);
+        traj.push(t, Se3::new(So3::rz(xyt.z), Vector3::new(xyt.x, xyt.y, 0.0)))?;
+    }
+    let wall_s = started.elapsed().as_secs_f64();
+    write_tum(&out, &traj)?;
+    let duration_s = match (first_t, last_t) {
+        (Some(a), Some(b)) => b.seconds_since(a),
+        _ => 0.0,
+    };
+    println!(
+        "{}",
+        serde_json::json!({
+            "log": log.display().to_string(),
+            "scans": scans,
+            "keyframes": keyframes,
+            "fallbacks": fallbacks,
+            "duration_s": duration_s,
+            "wall_s": wall_s,
+            "scans_per_s": scans as f64 / wall_s,
+            "realtime_factor": duration_s / wall_s,
+            "fallback_reasons": reasons,
+            "loop_candidates_tried": tried,
+            "loop_closures": closures,
+            "loop_outcomes": loop_reasons,
+            "loop_s": loop_s,
+            "closure_gap_m_max": closure_gaps_m.iter().cloned().fold(0.0, f64::max),
+            "closure_gap_m_mean": closure_gaps_m.iter().sum::<f64>() / closure_gaps_m.len().max(1) as f64,
+        })
+    );
+    Ok(())
+}
