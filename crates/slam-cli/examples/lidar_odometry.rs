@@ -35,7 +35,8 @@ fn main() -> Result<()> {
     let log = PathBuf::from(&args[0]);
     let out = PathBuf::from(&args[1]);
     let use_odom = !args.iter().any(|a| a == "--no-odom");
-    let loops = args.iter().any(|a| a == "--loops");
+    let pgo = args.iter().any(|a| a == "--pgo");
+    let loops = pgo || args.iter().any(|a| a == "--loops");
     let config: LidarConfig = match args.iter().position(|a| a == "--config") {
         Some(i) => {
             let path = args.get(i + 1).context("--config needs a file")?;
@@ -52,6 +53,11 @@ fn main() -> Result<()> {
     let (mut closures, mut tried, mut loop_s) = (0usize, 0usize, 0.0f64);
     let mut closure_gaps_m: Vec<f64> = Vec::new();
     let mut loop_reasons: BTreeMap<String, usize> = BTreeMap::new();
+    // for --pgo: keyframe poses (odometry frame), each scan's keyframe and pose relative to it,
+    // and the closures found
+    let mut kf_poses: Vec<Se2> = Vec::new();
+    let mut scan_rel: Vec<(slam_core::Timestamp, usize, Se2, Se2)> = Vec::new();
+    let mut all_closures = Vec::new();
     let mut traj = Trajectory::new();
     let (mut scans, mut keyframes, mut fallbacks) = (0usize, 0usize, 0usize);
     let mut last_odom: Option<Se2> = None;
@@ -81,6 +87,17 @@ fn main() -> Result<()> {
         if let Some(r) = &up.fallback_reason {
             let key: String = r.split([':', '(']).next().unwrap_or("").chars().take(30).collect();
             *reasons.entry(key).or_insert(0) += 1;
+        }
+        if up.keyframe {
+            kf_poses.push(up.world_from_sensor);
+        }
+        if let Some(kf) = kf_poses.last() {
+            scan_rel.push((
+                scan.scan.stamp,
+                kf_poses.len() - 1,
+                kf.inverse().compose(&up.world_from_sensor),
+                b,
+            ));
         }
         if loops && up.keyframe {
             let t0 = Instant::now();
@@ -113,6 +130,7 @@ fn main() -> Result<()> {
                 }
             }
             closures += found.len();
+            all_closures.extend(found);
             loop_s += t0.elapsed().as_secs_f64();
         }
         let base = up.world_from_sensor.compose(&b.inverse());
@@ -124,6 +142,12 @@ fn main() -> Result<()> {
         }
         last_t = Some(t);
         traj.push(t, Se3::new(So3::rz(xyt.z), Vector3::new(xyt.x, xyt.y, 0.0)))?;
+    }
+    let mut pgo_s = 0.0;
+    if pgo {
+        let t0 = Instant::now();
+        traj = optimise(&kf_poses, &scan_rel, &all_closures)?;
+        pgo_s = t0.elapsed().as_secs_f64();
     }
     let wall_s = started.elapsed().as_secs_f64();
     write_tum(&out, &traj)?;
@@ -147,9 +171,66 @@ fn main() -> Result<()> {
             "loop_closures": closures,
             "loop_outcomes": loop_reasons,
             "loop_s": loop_s,
+            "pgo_s": pgo_s,
             "closure_gap_m_max": closure_gaps_m.iter().cloned().fold(0.0, f64::max),
             "closure_gap_m_mean": closure_gaps_m.iter().sum::<f64>() / closure_gaps_m.len().max(1) as f64,
         })
     );
     Ok(())
+}
+
+/// One batch pose-graph optimisation at the end (a stand-in for the pipeline's back end):
+/// keyframe chain from the odometry, loop closures with a Cauchy kernel, every scan placed
+/// relative to its keyframe.
+fn optimise(
+    kf_poses: &[Se2],
+    scan_rel: &[(slam_core::Timestamp, usize, Se2, Se2)],
+    closures: &[slam_core::LoopClosure<Se2>],
+) -> Result<Trajectory<Se3>> {
+    use pgo_core::{BetweenFactor, Optimizer, OptimizerOptions};
+    use slam_core::{FactorGraph, Key, NoiseModel, RobustKernel, Values};
+    let key = |i: usize| Key::<Se2>::new(b'x', i as u32);
+    let mut values = Values::new();
+    let mut graph = FactorGraph::new();
+    for (i, p) in kf_poses.iter().enumerate() {
+        values.insert(key(i), *p)?;
+        if i > 0 {
+            let z = kf_poses[i - 1].inverse().compose(p);
+            let noise = NoiseModel::from_sigmas(&[0.02, 0.02, 0.005])?;
+            graph.add(BetweenFactor::new(key(i - 1), key(i), z, noise)?);
+        }
+    }
+    for c in closures {
+        let info = slam_core::nalgebra::DMatrix::from_fn(3, 3, |r, k| {
+            0.5 * (c.information[(r, k)] + c.information[(k, r)])
+        });
+        let noise = NoiseModel::from_information(info)?;
+        let f = BetweenFactor::new(
+            key(c.matched as usize - 1),
+            key(c.query as usize - 1),
+            c.matched_from_query,
+            noise,
+        )?
+        .with_kernel(RobustKernel::cauchy(1.0)?);
+        graph.add(f);
+    }
+    let opt = Optimizer::new(OptimizerOptions { parallel: false, ..OptimizerOptions::default() })
+        .with_fixed([key(0).id()]);
+    let report = opt.run(&graph, &mut values)?;
+    eprintln!(
+        "pgo: cost {} -> {} in {} iterations",
+        report.initial_cost, report.final_cost, report.iterations
+    );
+    let mut traj = Trajectory::new();
+    let mut last_t = None;
+    for (t, kf, rel, b) in scan_rel {
+        if last_t.is_some_and(|l| *t <= l) {
+            continue;
+        }
+        last_t = Some(*t);
+        let x = values.get(key(*kf))?.compose(rel).compose(&b.inverse());
+        let xyt = x.to_xytheta();
+        traj.push(*t, Se3::new(So3::rz(xyt.z), Vector3::new(xyt.x, xyt.y, 0.0)))?;
+    }
+    Ok(traj)
 }
