@@ -299,8 +299,11 @@ pub struct LoopClosureConfig {
     /// Standard deviation of the likelihood grid's Gaussian around each submap point (m).
     /// Default 0.1.
     pub likelihood_sigma_m: f64,
-    /// Half-width of the correlative search window in x and y around the prior (m). Default 1.
+    /// Half-width of the correlative search window in x and y around the prior (m), without
+    /// an uncertainty or with a small one. Default 1.
     pub search_linear_m: f64,
+    /// The window's half-width grows with the uncertainty (`k σ`) up to this (m). Default 4.
+    pub max_search_linear_m: f64,
     /// Half-width of the correlative search window in heading (rad). Default 0.35 (20°).
     pub search_angular_rad: f64,
     /// Heading step of the correlative search (rad). Default 0.02.
@@ -310,9 +313,13 @@ pub struct LoopClosureConfig {
     pub coarse_factor: usize,
     /// Grid side for downsampling the query scan (m). Default 0.05.
     pub query_voxel_m: f64,
+    /// Query points farther than this from the sensor are not matched (m), and the submap is
+    /// cropped to this plus the window around the prior: far returns are sparse, and the grid's
+    /// area, the search's main cost, grows with the square of the reach. Default 20.
+    pub match_range_m: f64,
     /// Correlative score (mean likelihood of the query points, in [0, 1]) a match needs.
-    /// Default 0.75 (in the tests a right match scores 0.90 and a look-alike room sharing
-    /// its outer walls 0.69).
+    /// Default 0.75 (in the tests a right match scores 0.89 and a look-alike room sharing
+    /// its outer walls 0.68).
     pub min_score: f64,
     /// Correspondence distance of the ICP refinement (m). Default 0.3.
     pub refine_max_distance_m: f64,
@@ -345,10 +352,12 @@ impl Default for LoopClosureConfig {
             grid_resolution_m: 0.1,
             likelihood_sigma_m: 0.1,
             search_linear_m: 1.0,
+            max_search_linear_m: 4.0,
             search_angular_rad: 0.35,
             angular_step_rad: 0.02,
             coarse_factor: 4,
             query_voxel_m: 0.05,
+            match_range_m: 20.0,
             min_score: 0.75,
             refine_max_distance_m: 0.3,
             refine_kernel_m: 0.05,

@@ -46,7 +46,7 @@ pub struct CandidateReport {
 /// **Verification** of a candidate `c`: its submap is the keyframes `c ± submap_keyframes`
 /// (eligible ones only) in `c`'s frame; the query's points are matched against the submap's
 /// likelihood grid by [`correlative_match`] around the prior `T̂ = X_c⁻¹ X_q` within
-/// `max(search_linear_m, kσ)` (at most 3 `search_linear_m`) and `max(search_angular_rad, kσ_θ)`;
+/// `clamp(kσ, search_linear_m, max_search_linear_m)` and `max(search_angular_rad, kσ_θ)`;
 /// a score below `min_score` rejects it. The best pose is refined by point-to-line ICP against
 /// the submap, which must keep `min_inlier_ratio` of the query's points within
 /// `refine_max_distance_m`, an RMSE below `max_rmse_m`, no degenerate direction, and stay
@@ -133,14 +133,16 @@ impl LoopDetector {
         let mut submap = voxel_downsample(&submap, cfg.grid_resolution_m);
         let k = cfg.uncertainty_sigmas;
         let window = SearchWindow {
-            linear_m: cfg.search_linear_m.max(k * sigma_xy).min(3.0 * cfg.search_linear_m),
+            linear_m: (k * sigma_xy).clamp(cfg.search_linear_m, cfg.max_search_linear_m),
             angular_rad: cfg.search_angular_rad.max(k * sigma_th).min(std::f64::consts::PI),
             angular_step_rad: cfg.angular_step_rad,
             coarse_factor: cfg.coarse_factor,
         };
         let prior = c_inv.compose(&q.pose);
+        let query: Vec<Point2<f64>> =
+            q.points.iter().filter(|p| p.coords.norm() <= cfg.match_range_m).copied().collect();
         // only the part of the submap the query can reach from anywhere in the window
-        let reach = q.points.iter().map(|p| p.coords.norm()).fold(0.0, f64::max)
+        let reach = query.iter().map(|p| p.coords.norm()).fold(0.0, f64::max)
             + window.linear_m
             + 3.0 * cfg.likelihood_sigma_m;
         let centre = prior.translation();
@@ -151,7 +153,9 @@ impl LoopDetector {
             cfg.likelihood_sigma_m,
             window.linear_m,
         );
-        let Some(found) = correlative_match(&grid, &q.points, &prior, &window) else {
+        // one point per grid cell is all the correlative score can tell apart
+        let coarse_query = voxel_downsample(&query, cfg.grid_resolution_m);
+        let Some(found) = correlative_match(&grid, &coarse_query, &prior, &window) else {
             report.rejected = Some("the query has no points".into());
             return (report, None);
         };
@@ -163,7 +167,7 @@ impl LoopDetector {
         }
         let refined = LineMap::new(&submap, &cfg.icp).and_then(|map| {
             self.icp.align(
-                &q.points,
+                &query,
                 &map,
                 &found.pose,
                 cfg.refine_max_distance_m,
@@ -178,7 +182,7 @@ impl LoopDetector {
             }
         };
         let reg = &out.registration;
-        let ratio = reg.inliers as f64 / q.points.len() as f64;
+        let ratio = reg.inliers as f64 / query.len() as f64;
         report.inlier_ratio = Some(ratio);
         report.rmse_m = Some(reg.rmse_m);
         let shift = found.pose.inverse().compose(&reg.target_from_source).translation().norm();
