@@ -3,12 +3,15 @@
 //! `slam eval relations`.
 //!
 //! ```text
-//! cargo run -p slam-cli --release --example lidar_odometry -- LOG.clf.bz2 OUT.tum [--no-odom] [--loops] [--config FILE.toml]
+//! cargo run -p slam-cli --release --example lidar_odometry -- LOG.clf.bz2 OUT.tum [--no-odom] [--loops] [--pgo] [--drift SIGMA_PER_M] [--config FILE.toml]
 //! ```
 //! Prints one JSON object: scans, keyframes, fallbacks (and their reasons), duration_s, wall_s,
 //! scans_per_s, realtime_factor. `--loops` also runs the loop detector on every keyframe
 //! (without closing the loops: there is no back end here) and counts candidates, closures,
-//! their time and how far each closure is from the odometry's relative pose.
+//! their time and how far each closure is from the odometry's relative pose. `--pgo` also
+//! closes them in one batch optimisation at the end. `--drift F` passes the detector a position
+//! σ of `F` times the distance travelled since the last accepted closure (heading σ a tenth of
+//! it, in rad), as a back end's marginals would.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -30,13 +33,20 @@ fn se2_of(base_from_sensor: &Se3) -> Se2 {
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     if args.len() < 2 {
-        bail!("usage: lidar_odometry LOG OUT.tum [--no-odom] [--loops] [--config FILE.toml]");
+        bail!(
+            "usage: lidar_odometry LOG OUT.tum [--no-odom] [--loops] [--pgo] [--drift SIGMA_PER_M] [--config FILE.toml]"
+        );
     }
     let log = PathBuf::from(&args[0]);
     let out = PathBuf::from(&args[1]);
     let use_odom = !args.iter().any(|a| a == "--no-odom");
     let pgo = args.iter().any(|a| a == "--pgo");
     let loops = pgo || args.iter().any(|a| a == "--loops");
+    let drift_per_m: Option<f64> = match args.iter().position(|a| a == "--drift") {
+        Some(i) => Some(args.get(i + 1).context("--drift needs σ per metre")?.parse()?),
+        None => None,
+    };
+    let mut travelled_m = 0.0f64;
     let config: LidarConfig = match args.iter().position(|a| a == "--config") {
         Some(i) => {
             let path = args.get(i + 1).context("--config needs a file")?;
@@ -89,6 +99,9 @@ fn main() -> Result<()> {
             *reasons.entry(key).or_insert(0) += 1;
         }
         if up.keyframe {
+            if let Some(last) = kf_poses.last() {
+                travelled_m += last.inverse().compose(&up.world_from_sensor).translation().norm();
+            }
             kf_poses.push(up.world_from_sensor);
         }
         if let Some(kf) = kf_poses.last() {
@@ -108,7 +121,22 @@ fn main() -> Result<()> {
                 &odo.preprocess(&points),
                 &up.world_from_sensor,
             )?;
-            let found = detector.detect(id, None)?;
+            // the uncertainty a back end would give: σ grows with the distance travelled
+            // since the last accepted closure (`--drift σ_per_m`)
+            let cov = drift_per_m.map(|f| {
+                let s = f * travelled_m;
+                slam_core::nalgebra::DMatrix::from_diagonal(
+                    &slam_core::nalgebra::DVector::from_vec(vec![
+                        s * s,
+                        s * s,
+                        (0.1 * s) * (0.1 * s),
+                    ]),
+                )
+            });
+            let found = detector.detect(id, cov.as_ref())?;
+            if !found.is_empty() {
+                travelled_m = 0.0;
+            }
             tried += detector.last_reports().len();
             for r in detector.last_reports() {
                 let key = match (&r.rejected, r.score) {
