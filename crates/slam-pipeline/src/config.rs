@@ -1,0 +1,232 @@
+//! The typed configuration of the pipeline (a TOML file for `slam run --config`), with the
+//! documented defaults that `slam run` uses when no file is given.
+//!
+//! Every table and key is optional; unknown keys are an error (`deny_unknown_fields`), so a
+//! typo cannot silently fall back to a default. The defaults are the ones that run every shared
+//! log (CARMEN Intel, ACES, the simulator's scenarios) without per-dataset tuning.
+//!
+//! ```toml
+//! variant = "lloa-pgo"
+//!
+//! [motion]
+//! use_wheel_odometry = true
+//! max_odometry_gap_s = 1.0
+//! max_odometry_wait_s = 0.5
+//!
+//! [graph]
+//! odometry_sigmas = [0.02, 0.02, 0.01]
+//! odometry_information_scale = 1.0
+//! loop_kernel = "cauchy"
+//! loop_kernel_width = 1.0
+//! prior_sigma = 0.001
+//!
+//! [occupancy]
+//! resolution_m = 0.05
+//! ```
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::PipelineError;
+use crate::occupancy::OccupancyConfig;
+
+/// The model variants of architecture.md §5 (the paper's ablation), plus `lloa-pgo`, the
+/// laser-only SLAM configuration of issue #10. A closed set: the variant is chosen here, not
+/// looked up by name at run time.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Variant {
+    /// Laser odometry only: constant-velocity motion, no loop closures (odometry edges are
+    /// still recorded, so the graph can be written).
+    Lloa,
+    /// Laser odometry with loop closures and pose-graph optimisation.
+    #[default]
+    LloaPgo,
+    /// IMU deskew and IMU factors between keyframes, PGO with loop closures.
+    LloaImupiPgo,
+    /// CBMeMBer map features and moving objects, PGO with loop closures.
+    LloaPgoCbmember,
+    /// Everything: IMU, CBMeMBer, PGO.
+    LloaImupiPgoCbmember,
+}
+
+/// What a variant switches on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Switches {
+    /// IMU pre-integration: IMU deskew and IMU factors between keyframes.
+    pub imu_preintegration: bool,
+    /// The CBMeMBer filter on detections.
+    pub cbmember: bool,
+    /// Loop closures and pose-graph optimisation.
+    pub pgo: bool,
+}
+
+impl Variant {
+    /// Every variant, in the order of architecture.md §5 (with `lloa-pgo` after `lloa`).
+    pub const ALL: [Variant; 5] = [
+        Variant::Lloa,
+        Variant::LloaPgo,
+        Variant::LloaImupiPgo,
+        Variant::LloaPgoCbmember,
+        Variant::LloaImupiPgoCbmember,
+    ];
+    /// The name as written in configuration and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Variant::Lloa => "lloa",
+            Variant::LloaPgo => "lloa-pgo",
+            Variant::LloaImupiPgo => "lloa-imupi-pgo",
+            Variant::LloaPgoCbmember => "lloa-pgo-cbmember",
+            Variant::LloaImupiPgoCbmember => "lloa-imupi-pgo-cbmember",
+        }
+    }
+    /// The stages the variant uses.
+    pub fn switches(self) -> Switches {
+        let (imu_preintegration, cbmember, pgo) = match self {
+            Variant::Lloa => (false, false, false),
+            Variant::LloaPgo => (false, false, true),
+            Variant::LloaImupiPgo => (true, false, true),
+            Variant::LloaPgoCbmember => (false, true, true),
+            Variant::LloaImupiPgoCbmember => (true, true, true),
+        };
+        Switches { imu_preintegration, cbmember, pgo }
+    }
+}
+
+/// How the motion guess between scans is made from wheel odometry.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MotionConfig {
+    /// Use wheel odometry (the scan's embedded pose, else `Odometry` events interpolated to
+    /// the scan's stamp) as the motion guess; when `false`, or when no odometry covers the
+    /// scan, the front end predicts by itself. Default `true`.
+    pub use_wheel_odometry: bool,
+    /// Two odometry readings further apart than this (s) are not interpolated between (the
+    /// guess is then left to the front end). Default 1.0 s.
+    pub max_odometry_gap_s: f64,
+    /// How long (s, in stream time) a scan may wait for the first odometry reading at or after
+    /// its stamp before it is processed without a guess. Default 0.5 s.
+    pub max_odometry_wait_s: f64,
+}
+
+impl Default for MotionConfig {
+    fn default() -> Self {
+        Self { use_wheel_odometry: true, max_odometry_gap_s: 1.0, max_odometry_wait_s: 0.5 }
+    }
+}
+
+/// The robust kernel put on loop-closure edges.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LoopKernel {
+    /// No kernel (a false closure pulls with its full weight; not recommended).
+    None,
+    /// Huber.
+    Huber,
+    /// Cauchy.
+    Cauchy,
+    /// Geman–McClure.
+    GemanMcclure,
+    /// Dynamic covariance scaling (Agarwal et al. 2013).
+    Dcs,
+}
+
+/// The pose graph: odometry edges between consecutive keyframes, loop edges, the gauge prior.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GraphConfig {
+    /// Standard deviations `[x (m), y (m), θ (rad)]` of an odometry edge whose registration
+    /// gave no usable information (first scan, fallback to the motion guess, degenerate
+    /// information). Default `[0.02, 0.02, 0.01]`.
+    pub odometry_sigmas: [f64; 3],
+    /// Factor on the registration's information matrix for odometry edges. Default 1.0.
+    pub odometry_information_scale: f64,
+    /// Factor on the loop closer's information matrix for loop edges. Default 1.0.
+    pub loop_information_scale: f64,
+    /// Robust kernel of loop edges. Default Cauchy.
+    pub loop_kernel: LoopKernel,
+    /// Its width (in units of the whitened residual, `√(rᵀΩr)`). Default 1.0.
+    pub loop_kernel_width: f64,
+    /// Standard deviation (m and rad) of the prior that fixes the first keyframe (the gauge).
+    /// Default 0.001.
+    pub prior_sigma: f64,
+}
+
+impl Default for GraphConfig {
+    fn default() -> Self {
+        Self {
+            odometry_sigmas: [0.02, 0.02, 0.01],
+            odometry_information_scale: 1.0,
+            loop_information_scale: 1.0,
+            loop_kernel: LoopKernel::Cauchy,
+            loop_kernel_width: 1.0,
+            prior_sigma: 0.001,
+        }
+    }
+}
+
+/// The whole configuration.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct PipelineConfig {
+    /// The model variant. Default `lloa-pgo`.
+    pub variant: Variant,
+    /// The motion guess.
+    pub motion: MotionConfig,
+    /// The pose graph.
+    pub graph: GraphConfig,
+    /// The occupancy map.
+    pub occupancy: OccupancyConfig,
+}
+
+fn positive(key: &'static str, value: f64) -> Result<(), PipelineError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(PipelineError::Config {
+            key,
+            value: value.to_string(),
+            expected: "positive and finite",
+        })
+    }
+}
+
+impl PipelineConfig {
+    /// Checks every value; the error names the key.
+    pub fn validate(&self) -> Result<(), PipelineError> {
+        positive("motion.max_odometry_gap_s", self.motion.max_odometry_gap_s)?;
+        if !(self.motion.max_odometry_wait_s.is_finite() && self.motion.max_odometry_wait_s >= 0.0)
+        {
+            return Err(PipelineError::Config {
+                key: "motion.max_odometry_wait_s",
+                value: self.motion.max_odometry_wait_s.to_string(),
+                expected: "non-negative and finite",
+            });
+        }
+        for s in self.graph.odometry_sigmas {
+            positive("graph.odometry_sigmas", s)?;
+        }
+        positive("graph.odometry_information_scale", self.graph.odometry_information_scale)?;
+        positive("graph.loop_information_scale", self.graph.loop_information_scale)?;
+        positive("graph.loop_kernel_width", self.graph.loop_kernel_width)?;
+        positive("graph.prior_sigma", self.graph.prior_sigma)?;
+        self.occupancy.validate()
+    }
+
+    /// The robust kernel of loop edges.
+    pub fn loop_kernel(&self) -> Result<slam_core::RobustKernel, PipelineError> {
+        use slam_core::RobustKernel as K;
+        let w = self.graph.loop_kernel_width;
+        let kernel = match self.graph.loop_kernel {
+            LoopKernel::None => Ok(K::none()),
+            LoopKernel::Huber => K::huber(w),
+            LoopKernel::Cauchy => K::cauchy(w),
+            LoopKernel::GemanMcclure => K::geman_mcclure(w),
+            LoopKernel::Dcs => K::dcs(w),
+        };
+        kernel.map_err(|e| PipelineError::Config {
+            key: "graph.loop_kernel_width",
+            value: format!("{w} ({e})"),
+            expected: "a valid width for the kernel",
+        })
+    }
+}

@@ -1,0 +1,256 @@
+//! Keyframe graph bookkeeping: keyframe ids and poses, odometry edges between consecutive
+//! keyframes, loop edges, and the factor graph built from them.
+//!
+//! **API boundary.** slam-core has no SE(2) between factor of its own (pgo-core has one, and
+//! the pipeline may not depend on pgo-core), so factor construction goes through the small
+//! [`PoseGraphFactors`] trait, which `slam-cli` implements with pgo-core's `BetweenFactor` and
+//! `PriorFactor`. The graph's cost is `½ Σ ρ(rᵀΩr)` with `r = Log(Z⁻¹ X_i⁻¹ X_j)`
+//! (architecture.md §4); keyframe `k` is the variable `x{k}` (`Key::<Se2>::new(b'x', k)`).
+
+use std::collections::BTreeMap;
+
+use nalgebra::{DMatrix, Matrix3};
+use slam_core::stages::StageError;
+use slam_core::{Factor, FactorGraph, Key, NoiseModel, RobustKernel, Se2, Timestamp, Values};
+
+use crate::error::PipelineError;
+
+/// Builds the factors of the pose graph (see the module documentation).
+pub trait PoseGraphFactors {
+    /// Why a factor could not be built.
+    type Error: StageError;
+    /// `r = Log(Z⁻¹ X_from⁻¹ X_to)` with `Z = measured` (`from_from_to`), the noise model and
+    /// the robust kernel given.
+    fn between(
+        &self,
+        from: Key<Se2>,
+        to: Key<Se2>,
+        measured: Se2,
+        noise: NoiseModel,
+        kernel: RobustKernel,
+    ) -> Result<Box<dyn Factor>, Self::Error>;
+    /// `r = Log(Z⁻¹ X)`, a prior on one pose.
+    fn prior(
+        &self,
+        key: Key<Se2>,
+        prior: Se2,
+        noise: NoiseModel,
+    ) -> Result<Box<dyn Factor>, Self::Error>;
+}
+
+/// The key of keyframe `id`.
+pub fn keyframe_key(id: u64) -> Key<Se2> {
+    Key::new(b'x', id as u32)
+}
+
+/// What an edge measures.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EdgeKind {
+    /// Between consecutive keyframes, from the front end.
+    Odometry,
+    /// A verified loop closure (robust kernel).
+    Loop,
+}
+
+/// One edge of the keyframe graph.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GraphEdge {
+    /// Odometry or loop.
+    pub kind: EdgeKind,
+    /// The older keyframe.
+    pub from: u64,
+    /// The newer keyframe.
+    pub to: u64,
+    /// `from_from_to` (sensor frames).
+    pub measured: Se2,
+    /// Information in SE(2)'s tangent order `[v_x, v_y, ω]`.
+    pub information: Matrix3<f64>,
+}
+
+/// One keyframe.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Keyframe {
+    /// Its id: 0, 1, 2, … in stream order.
+    pub id: u64,
+    /// Its scan's stamp.
+    pub stamp: Timestamp,
+    /// The sensor pose in the map frame (optimised when loops closed).
+    pub world_from_sensor: Se2,
+    /// Its scan's points in the sensor frame (for the map).
+    pub points: Vec<[f32; 2]>,
+}
+
+/// The keyframes and edges.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct KeyframeGraph {
+    keyframes: Vec<Keyframe>,
+    edges: Vec<GraphEdge>,
+    loop_pairs: BTreeMap<(u64, u64), usize>,
+}
+
+fn information3(
+    what: &'static str,
+    from: u64,
+    to: u64,
+    m: &DMatrix<f64>,
+    scale: f64,
+) -> Result<Matrix3<f64>, PipelineError> {
+    let noise = NoiseModel::from_information(m * scale)
+        .map_err(|source| PipelineError::Information { what, from, to, source })?;
+    if noise.dim() != 3 {
+        return Err(PipelineError::Information {
+            what,
+            from,
+            to,
+            source: slam_core::NoiseModelError::NotSquare { rows: m.nrows(), cols: 3 },
+        });
+    }
+    Ok(Matrix3::from_iterator(noise.information().iter().copied()))
+}
+
+impl KeyframeGraph {
+    /// No keyframes.
+    pub fn new() -> Self {
+        Self::default()
+    }
+    /// The keyframes, by id.
+    pub fn keyframes(&self) -> &[Keyframe] {
+        &self.keyframes
+    }
+    /// The edges in insertion order.
+    pub fn edges(&self) -> &[GraphEdge] {
+        &self.edges
+    }
+    /// Number of loop edges.
+    pub fn n_loops(&self) -> usize {
+        self.loop_pairs.len()
+    }
+    /// The latest keyframe.
+    pub fn last(&self) -> Option<&Keyframe> {
+        self.keyframes.last()
+    }
+    /// Adds the next keyframe at `world_from_sensor` and returns its id.
+    pub fn add_keyframe(
+        &mut self,
+        stamp: Timestamp,
+        world_from_sensor: Se2,
+        points: Vec<[f32; 2]>,
+    ) -> u64 {
+        let id = self.keyframes.len() as u64;
+        self.keyframes.push(Keyframe { id, stamp, world_from_sensor, points });
+        id
+    }
+    /// Adds the odometry edge `from → from + 1` with information `information × scale`
+    /// (validated: symmetric positive definite 3 × 3).
+    pub fn add_odometry_edge(
+        &mut self,
+        from: u64,
+        measured: Se2,
+        information: &DMatrix<f64>,
+        scale: f64,
+    ) -> Result<(), PipelineError> {
+        let to = from + 1;
+        let information = information3("odometry edge", from, to, information, scale)?;
+        self.edges.push(GraphEdge { kind: EdgeKind::Odometry, from, to, measured, information });
+        Ok(())
+    }
+    /// Adds a loop edge `matched → query`; a second closure of the same pair replaces nothing
+    /// and is not added (returns `false`), nor is one naming an unknown keyframe, a keyframe
+    /// with itself, or consecutive keyframes (the odometry edge holds those).
+    pub fn add_loop_edge(
+        &mut self,
+        matched: u64,
+        query: u64,
+        matched_from_query: Se2,
+        information: &DMatrix<f64>,
+        scale: f64,
+    ) -> Result<bool, PipelineError> {
+        let n = self.keyframes.len() as u64;
+        let (from, to) = (matched.min(query), matched.max(query));
+        if to >= n || to - from < 2 || self.loop_pairs.contains_key(&(from, to)) {
+            return Ok(false);
+        }
+        let measured =
+            if from == matched { matched_from_query } else { matched_from_query.inverse_se2() };
+        let information = information3("loop edge", from, to, information, scale)?;
+        self.loop_pairs.insert((from, to), self.edges.len());
+        self.edges.push(GraphEdge { kind: EdgeKind::Loop, from, to, measured, information });
+        Ok(true)
+    }
+    /// The factor graph: a prior holding keyframe 0 where it is, every odometry edge, and
+    /// every loop edge with `loop_kernel`; and the values (current keyframe poses).
+    pub fn factor_graph<F: PoseGraphFactors>(
+        &self,
+        factors: &F,
+        prior_sigma: f64,
+        loop_kernel: RobustKernel,
+        stamp: Timestamp,
+    ) -> Result<(FactorGraph, Values), PipelineError> {
+        let stage = |e: F::Error| PipelineError::Stage {
+            stage: "pose-graph factor construction",
+            stamp,
+            source: Box::new(e),
+        };
+        let mut graph = FactorGraph::new();
+        let mut values = Values::new();
+        for k in &self.keyframes {
+            values.insert(keyframe_key(k.id), k.world_from_sensor)?;
+        }
+        if let Some(first) = self.keyframes.first() {
+            let noise = NoiseModel::isotropic(3, prior_sigma).map_err(|source| {
+                PipelineError::Information { what: "gauge prior", from: 0, to: 0, source }
+            })?;
+            graph.add_boxed(
+                factors
+                    .prior(keyframe_key(first.id), first.world_from_sensor, noise)
+                    .map_err(stage)?,
+            );
+        }
+        for e in &self.edges {
+            let noise = NoiseModel::from_information(DMatrix::from_iterator(
+                3,
+                3,
+                e.information.iter().copied(),
+            ))
+            .map_err(|source| PipelineError::Information {
+                what: "edge",
+                from: e.from,
+                to: e.to,
+                source,
+            })?;
+            let kernel = match e.kind {
+                EdgeKind::Odometry => RobustKernel::none(),
+                EdgeKind::Loop => loop_kernel,
+            };
+            graph.add_boxed(
+                factors
+                    .between(keyframe_key(e.from), keyframe_key(e.to), e.measured, noise, kernel)
+                    .map_err(stage)?,
+            );
+        }
+        Ok((graph, values))
+    }
+    /// Takes the keyframe poses from optimised `values`.
+    pub fn update_from(&mut self, values: &Values) -> Result<(), PipelineError> {
+        for k in &mut self.keyframes {
+            k.world_from_sensor = *values.get(keyframe_key(k.id))?;
+        }
+        Ok(())
+    }
+    /// Replaces keyframe poses directly (tests and external back ends).
+    pub fn set_pose(&mut self, id: u64, world_from_sensor: Se2) {
+        if let Some(k) = self.keyframes.get_mut(id as usize) {
+            k.world_from_sensor = world_from_sensor;
+        }
+    }
+}
+
+/// `inverse` without naming the trait at every call site.
+trait InverseSe2 {
+    fn inverse_se2(&self) -> Se2;
+}
+impl InverseSe2 for Se2 {
+    fn inverse_se2(&self) -> Se2 {
+        slam_core::LieGroup::inverse(self)
+    }
+}

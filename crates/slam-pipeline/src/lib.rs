@@ -1,0 +1,18 @@
+#![doc = include_str!("../README.md")]
+#![warn(missing_docs)]
+
+pub mod config;
+pub mod error;
+pub mod graph;
+pub mod merge;
+pub mod motion;
+pub mod occupancy;
+pub mod pipeline;
+
+pub use config::{GraphConfig, LoopKernel, MotionConfig, PipelineConfig, Switches, Variant};
+pub use error::PipelineError;
+pub use graph::{EdgeKind, GraphEdge, Keyframe, KeyframeGraph, PoseGraphFactors, keyframe_key};
+pub use merge::{MergeError, Merged, merge_streams};
+pub use motion::{OdometryTrack, sensor_motion};
+pub use occupancy::{OccupancyConfig, OccupancyMap};
+pub use pipeline::{Finished, Pipeline, PipelineOutput, RunSummary, ScanPose, Stages};

@@ -1,0 +1,567 @@
+//! The pipeline: events in, keyframe graph and per-scan trajectory out.
+
+use std::collections::VecDeque;
+
+use nalgebra::{DMatrix, Matrix3, Point2};
+use slam_core::event::ScanEvent;
+use slam_core::stages::OptimizationSummary;
+use slam_core::{
+    GraphOptimizer, LaserOdometry, LieGroup, LoopCloser, Se2, Se3, SensorEvent, Timestamp,
+};
+
+use crate::config::{PipelineConfig, Variant};
+use crate::error::PipelineError;
+use crate::graph::{KeyframeGraph, PoseGraphFactors};
+use crate::motion::{OdometryTrack, sensor_motion};
+use crate::occupancy::OccupancyMap;
+
+/// The stages a pipeline is built from. IMU pre-integration (a
+/// [`Preintegrator`](slam_core::Preintegrator) producing IMU factors between keyframes) and the
+/// CBMeMBer filter (a [`MultiTargetFilter`](slam_core::MultiTargetFilter) on `Detections`
+/// events) take their places here when a later issue wires them; until then the variants that
+/// need them are refused by [`Pipeline::new`].
+#[derive(Debug)]
+pub struct Stages<O, L, G, F> {
+    /// The laser-odometry front end (points `Point2<f64>` in the sensor frame, poses `Se2`).
+    pub odometry: O,
+    /// The loop closer (used when the variant has PGO).
+    pub loop_closer: L,
+    /// The optimiser (used when the variant has PGO).
+    pub optimizer: G,
+    /// Builds the SE(2) factors.
+    pub factors: F,
+}
+
+/// Where a scan ended up: anchored at a keyframe.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ScanPose {
+    /// The scan's stamp (for CARMEN, its `ipc_timestamp`).
+    pub stamp: Timestamp,
+    /// The keyframe it is anchored at (the latest keyframe when it was processed, or itself).
+    pub keyframe: u64,
+    /// The sensor's pose relative to that keyframe's sensor pose (front-end odometry).
+    pub keyframe_from_sensor: Se2,
+    /// The sensor's planar mounting pose on the base.
+    pub base_from_sensor: Se2,
+    /// Whether the front end registered the scan (false: first scan or fallback).
+    pub registered: bool,
+}
+
+/// What a run counted.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RunSummary {
+    /// Events consumed, of every kind.
+    pub events: usize,
+    /// Scans processed.
+    pub scans: usize,
+    /// Keyframes.
+    pub keyframes: usize,
+    /// Loop-closure edges added.
+    pub loop_closures: usize,
+    /// Closures the loop closer proposed that the graph did not take (duplicates, unknown or
+    /// adjacent keyframes).
+    pub closures_skipped: usize,
+    /// Optimisations run.
+    pub optimizations: usize,
+    /// Scans the front end did not register (fell back to the motion guess).
+    pub fallbacks: usize,
+    /// Scans that had a wheel-odometry motion guess.
+    pub odometry_guesses: usize,
+    /// Time from the first to the last event (s).
+    pub duration_s: f64,
+    /// The last optimisation's summary.
+    pub last_optimization: Option<OptimizationSummary>,
+}
+
+/// The result of a run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PipelineOutput {
+    /// The variant that ran.
+    pub variant: Variant,
+    /// Keyframes (final poses) and edges.
+    pub graph: KeyframeGraph,
+    /// Every scan, in stream order.
+    pub scans: Vec<ScanPose>,
+    /// Counts.
+    pub summary: RunSummary,
+}
+
+impl PipelineOutput {
+    /// The sensor pose of every scan: its keyframe's final pose × its pose relative to it.
+    pub fn sensor_trajectory(&self) -> Vec<(Timestamp, Se2)> {
+        let kfs = self.graph.keyframes();
+        self.scans
+            .iter()
+            .map(|s| {
+                (
+                    s.stamp,
+                    kfs[s.keyframe as usize].world_from_sensor.compose(&s.keyframe_from_sensor),
+                )
+            })
+            .collect()
+    }
+    /// The base pose of every scan (`world_from_sensor · sensor_from_base`), in the map frame
+    /// (the first scan's sensor frame).
+    pub fn base_trajectory(&self) -> Vec<(Timestamp, Se2)> {
+        self.sensor_trajectory()
+            .into_iter()
+            .zip(&self.scans)
+            .map(|((t, p), s)| (t, p.compose(&s.base_from_sensor.inverse())))
+            .collect()
+    }
+    /// The occupancy map of the keyframes' scans at their final poses.
+    pub fn occupancy(
+        &self,
+        config: &crate::occupancy::OccupancyConfig,
+    ) -> Result<OccupancyMap, PipelineError> {
+        OccupancyMap::from_scans(
+            self.graph.keyframes().iter().map(|k| (k.world_from_sensor, k.points.as_slice())),
+            config,
+        )
+    }
+}
+
+/// A finished run's output and the stages handed back.
+pub type Finished<O, L, G, F> = (PipelineOutput, Stages<O, L, G, F>);
+
+/// A scan waiting for odometry to cover its stamp.
+#[derive(Debug)]
+struct Pending {
+    index: usize,
+    scan: ScanEvent,
+}
+
+/// The SLAM pipeline (see the crate documentation).
+#[derive(Debug)]
+pub struct Pipeline<O, L, G, F> {
+    config: PipelineConfig,
+    loop_kernel: slam_core::RobustKernel,
+    stages: Stages<O, L, G, F>,
+    graph: KeyframeGraph,
+    scans: Vec<ScanPose>,
+    summary: RunSummary,
+    odometry_track: OdometryTrack,
+    pending: VecDeque<Pending>,
+    events: usize,
+    first_time: Option<Timestamp>,
+    last_time: Option<Timestamp>,
+    /// The previous scan's odometry pose of the base, if it had one.
+    previous_odom: Option<Se2>,
+    /// The latest keyframe's pose in the front end's (current) world frame.
+    last_keyframe_odom: Option<Se2>,
+    /// Covariance of the latest keyframe relative to the last loop-closed one (right
+    /// perturbation, accumulated along the odometry edges).
+    drift_covariance: Matrix3<f64>,
+}
+
+fn stage_err(
+    stage: &'static str,
+    stamp: Timestamp,
+) -> impl Fn(Box<dyn std::error::Error + Send + Sync>) -> PipelineError {
+    move |source| PipelineError::Stage { stage, stamp, source }
+}
+
+/// The planar part of a mounting pose (x, y, yaw).
+fn planar(p: &Se3) -> Se2 {
+    let t = p.translation();
+    let r = p.rotation().matrix();
+    Se2::new(t.x, t.y, r[(1, 0)].atan2(r[(0, 0)]))
+}
+
+fn finite(p: &Se2) -> bool {
+    p.to_xytheta().iter().all(|v| v.is_finite())
+}
+
+impl<O, L, G, F> Pipeline<O, L, G, F>
+where
+    O: LaserOdometry<Point = Point2<f64>, Pose = Se2>,
+    L: LoopCloser<Point = Point2<f64>, Pose = Se2>,
+    G: GraphOptimizer,
+    F: PoseGraphFactors,
+{
+    /// A pipeline with `config` over `stages`; errors on invalid configuration and on a
+    /// variant whose stages are not wired yet (IMU pre-integration, CBMeMBer).
+    pub fn new(config: PipelineConfig, stages: Stages<O, L, G, F>) -> Result<Self, PipelineError> {
+        config.validate()?;
+        let switches = config.variant.switches();
+        if switches.imu_preintegration {
+            return Err(PipelineError::StageNotWired {
+                variant: config.variant.name(),
+                stage: "IMU pre-integration (IMU deskew and IMU factors)",
+            });
+        }
+        if switches.cbmember {
+            return Err(PipelineError::StageNotWired {
+                variant: config.variant.name(),
+                stage: "the CBMeMBer filter",
+            });
+        }
+        let loop_kernel = config.loop_kernel()?;
+        let odometry_track = OdometryTrack::new(config.motion.max_odometry_gap_s);
+        Ok(Self {
+            config,
+            loop_kernel,
+            stages,
+            graph: KeyframeGraph::new(),
+            scans: Vec::new(),
+            summary: RunSummary::default(),
+            odometry_track,
+            pending: VecDeque::new(),
+            events: 0,
+            first_time: None,
+            last_time: None,
+            previous_odom: None,
+            last_keyframe_odom: None,
+            drift_covariance: Matrix3::zeros(),
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &PipelineConfig {
+        &self.config
+    }
+    /// The counts so far.
+    pub fn summary(&self) -> &RunSummary {
+        &self.summary
+    }
+    /// The stages (for inspection).
+    pub fn stages(&self) -> &Stages<O, L, G, F> {
+        &self.stages
+    }
+
+    /// Runs a whole stream (for example a [`merge_streams`](crate::merge_streams) result)
+    /// and returns the output; `on_event` is called after each event with the event's time
+    /// (for a progress bar).
+    pub fn run<E>(
+        mut self,
+        events: impl IntoIterator<Item = Result<SensorEvent, E>>,
+        mut on_event: impl FnMut(Timestamp),
+    ) -> Result<PipelineOutput, PipelineError>
+    where
+        E: std::error::Error + Send + Sync + 'static,
+    {
+        for item in events {
+            let event = item
+                .map_err(|e| PipelineError::Source { index: self.events, source: Box::new(e) })?;
+            let t = event.time();
+            self.push(event)?;
+            on_event(t);
+        }
+        self.finish()
+    }
+
+    /// Consumes one event. Events must come in non-decreasing time order.
+    pub fn push(&mut self, event: SensorEvent) -> Result<(), PipelineError> {
+        let index = self.events;
+        let t = event.time();
+        if let Some(prev) = self.last_time
+            && t < prev
+        {
+            return Err(PipelineError::BackInTime { index, kind: event.kind(), prev, got: t });
+        }
+        self.events += 1;
+        self.summary.events = self.events;
+        self.first_time.get_or_insert(t);
+        self.last_time = Some(t);
+        match event {
+            SensorEvent::Scan(scan) => {
+                validate_scan(index, &scan)?;
+                let waits = self.config.motion.use_wheel_odometry
+                    && scan.odom_from_base.is_none()
+                    && !self.odometry_track.is_empty()
+                    && self.odometry_track.latest().is_some_and(|l| l < scan.scan.stamp);
+                if waits || !self.pending.is_empty() {
+                    self.pending.push_back(Pending { index, scan });
+                } else {
+                    self.process_scan(&scan)?;
+                }
+            }
+            SensorEvent::Odometry(o) => {
+                if !finite(&o.odom_from_base) {
+                    return Err(PipelineError::BadEvent {
+                        index,
+                        stamp: o.t,
+                        what: format!("non-finite odometry pose {:?}", o.odom_from_base),
+                    });
+                }
+                self.odometry_track.push(o.t, o.odom_from_base);
+            }
+            // IMU samples, detections and position fixes are for stages not wired yet
+            // (IMU-PI, CBMeMBer); lloa and lloa-pgo do not use them.
+            SensorEvent::Imu(_) | SensorEvent::Detections(_) | SensorEvent::Position(_) => {}
+        }
+        self.flush_pending(t, false)
+    }
+
+    /// Processes the pending scans that odometry now covers, or that waited too long
+    /// (or all, at the end).
+    fn flush_pending(&mut self, now: Timestamp, all: bool) -> Result<(), PipelineError> {
+        while let Some(front) = self.pending.front() {
+            let stamp = front.scan.scan.stamp;
+            let covered = self.odometry_track.latest().is_some_and(|l| l >= stamp);
+            let waited = now.seconds_since(stamp) > self.config.motion.max_odometry_wait_s;
+            if !(covered || waited || all) {
+                break;
+            }
+            let Some(p) = self.pending.pop_front() else { break };
+            let _ = p.index;
+            self.process_scan(&p.scan)?;
+        }
+        Ok(())
+    }
+
+    /// Finishes the run: processes waiting scans and returns the output.
+    pub fn finish(self) -> Result<PipelineOutput, PipelineError> {
+        self.finish_with_stages().map(|(output, _)| output)
+    }
+
+    /// [`Pipeline::finish`], also handing back the stages (for their own statistics).
+    pub fn finish_with_stages(mut self) -> Result<Finished<O, L, G, F>, PipelineError> {
+        let now = self.last_time.unwrap_or(Timestamp::from_nanos(0));
+        self.flush_pending(now, true)?;
+        if self.scans.is_empty() {
+            return Err(PipelineError::NoScans);
+        }
+        self.summary.duration_s = match (self.first_time, self.last_time) {
+            (Some(a), Some(b)) => b.seconds_since(a),
+            _ => 0.0,
+        };
+        self.summary.keyframes = self.graph.keyframes().len();
+        self.summary.loop_closures = self.graph.n_loops();
+        let output = PipelineOutput {
+            variant: self.config.variant,
+            graph: self.graph,
+            scans: self.scans,
+            summary: self.summary,
+        };
+        Ok((output, self.stages))
+    }
+
+    fn odom_pose_at(&self, scan: &ScanEvent) -> Option<Se2> {
+        if !self.config.motion.use_wheel_odometry {
+            return None;
+        }
+        scan.odom_from_base.or_else(|| self.odometry_track.pose_at(scan.scan.stamp))
+    }
+
+    fn process_scan(&mut self, scan: &ScanEvent) -> Result<(), PipelineError> {
+        let stamp = scan.scan.stamp;
+        let base_from_sensor = planar(&scan.base_from_sensor);
+        let odom = self.odom_pose_at(scan);
+        self.odometry_track.forget_before(stamp);
+        let guess = match (self.previous_odom, odom) {
+            (Some(prev), Some(now)) => Some(sensor_motion(&prev, &now, &base_from_sensor)),
+            _ => None,
+        };
+        self.previous_odom = odom;
+        if guess.is_some() {
+            self.summary.odometry_guesses += 1;
+        }
+        let points: Vec<Point2<f64>> = scan
+            .scan
+            .points
+            .iter()
+            .map(|p| Point2::new(p.p_in_sensor.x, p.p_in_sensor.y))
+            .collect();
+        let update = self
+            .stages
+            .odometry
+            .process(stamp, &points, guess.as_ref())
+            .map_err(|e| stage_err("laser odometry", stamp)(Box::new(e)))?;
+        self.summary.scans += 1;
+        let registered = update.registration.is_some();
+        if !registered && !self.scans.is_empty() {
+            self.summary.fallbacks += 1;
+        }
+        let pose = update.world_from_sensor;
+        if !finite(&pose) {
+            return Err(PipelineError::Stage {
+                stage: "laser odometry",
+                stamp,
+                source: format!("non-finite pose {pose:?}").into(),
+            });
+        }
+        let first = self.graph.keyframes().is_empty();
+        if first || update.keyframe {
+            let points32: Vec<[f32; 2]> = points.iter().map(|p| [p.x as f32, p.y as f32]).collect();
+            let id = match (self.graph.last().cloned(), self.last_keyframe_odom) {
+                (Some(last), Some(last_odom)) => {
+                    let measured = last_odom.between(&pose);
+                    let fallback = self.fallback_information();
+                    let info =
+                        update.registration.as_ref().map(|r| r.information.clone()).filter(|m| {
+                            m.shape() == (3, 3)
+                                && slam_core::NoiseModel::from_information(m.clone()).is_ok()
+                        });
+                    let (info, scale) = match info {
+                        Some(m) => (m, self.config.graph.odometry_information_scale),
+                        None => (fallback, 1.0),
+                    };
+                    self.graph.add_odometry_edge(last.id, measured, &info, scale)?;
+                    self.propagate_drift(&measured, &(info * scale));
+                    let world = last.world_from_sensor.compose(&measured);
+                    self.graph.add_keyframe(stamp, world, points32)
+                }
+                _ => self.graph.add_keyframe(stamp, pose, points32),
+            };
+            self.last_keyframe_odom = Some(pose);
+            self.scans.push(ScanPose {
+                stamp,
+                keyframe: id,
+                keyframe_from_sensor: Se2::identity(),
+                base_from_sensor,
+                registered,
+            });
+            if self.config.variant.switches().pgo {
+                self.close_loops(id, stamp, &points)?;
+            }
+        } else {
+            let (Some(kf), Some(kf_odom)) = (self.graph.last(), self.last_keyframe_odom) else {
+                return Err(PipelineError::Stage {
+                    stage: "keyframe bookkeeping",
+                    stamp,
+                    source: "a scan before the first keyframe".into(),
+                });
+            };
+            self.scans.push(ScanPose {
+                stamp,
+                keyframe: kf.id,
+                keyframe_from_sensor: kf_odom.between(&pose),
+                base_from_sensor,
+                registered,
+            });
+        }
+        Ok(())
+    }
+
+    fn fallback_information(&self) -> DMatrix<f64> {
+        let s = self.config.graph.odometry_sigmas;
+        DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
+            3,
+            s.iter().map(|v| 1.0 / (v * v)),
+        ))
+    }
+
+    fn propagate_drift(&mut self, measured: &Se2, information: &DMatrix<f64>) {
+        let ad = measured.inverse().adjoint();
+        let cov = information
+            .clone()
+            .cholesky()
+            .map(|c| c.inverse())
+            .map(|c| Matrix3::from_iterator(c.iter().copied()))
+            .unwrap_or_else(Matrix3::zeros);
+        self.drift_covariance = ad * self.drift_covariance * ad.transpose() + cov;
+    }
+
+    fn close_loops(
+        &mut self,
+        id: u64,
+        stamp: Timestamp,
+        points: &[Point2<f64>],
+    ) -> Result<(), PipelineError> {
+        let world = self.graph.keyframes()[id as usize].world_from_sensor;
+        self.stages
+            .loop_closer
+            .add_keyframe(id, stamp, points, &world)
+            .map_err(|e| stage_err("loop closer", stamp)(Box::new(e)))?;
+        let uncertainty = DMatrix::from_iterator(3, 3, self.drift_covariance.iter().copied());
+        let closures = self
+            .stages
+            .loop_closer
+            .detect(id, Some(&uncertainty))
+            .map_err(|e| stage_err("loop closer", stamp)(Box::new(e)))?;
+        let mut added = false;
+        for c in closures {
+            let ok = c.information.shape() == (3, 3)
+                && finite(&c.matched_from_query)
+                && self.graph.add_loop_edge(
+                    c.matched,
+                    c.query,
+                    c.matched_from_query,
+                    &c.information,
+                    self.config.graph.loop_information_scale,
+                )?;
+            if ok {
+                added = true;
+            } else {
+                self.summary.closures_skipped += 1;
+            }
+        }
+        if added {
+            self.optimize(stamp)?;
+        }
+        Ok(())
+    }
+
+    fn optimize(&mut self, stamp: Timestamp) -> Result<(), PipelineError> {
+        let (graph, mut values) = self.graph.factor_graph(
+            &self.stages.factors,
+            self.config.graph.prior_sigma,
+            self.loop_kernel,
+            stamp,
+        )?;
+        let summary = self
+            .stages
+            .optimizer
+            .optimize(&graph, &mut values)
+            .map_err(|e| stage_err("pose-graph optimiser", stamp)(Box::new(e)))?;
+        self.graph.update_from(&values)?;
+        self.summary.optimizations += 1;
+        self.summary.last_optimization = Some(summary);
+        let poses: Vec<(u64, Se2)> =
+            self.graph.keyframes().iter().map(|k| (k.id, k.world_from_sensor)).collect();
+        self.stages.loop_closer.update_poses(&poses);
+        if let (Some(last), Some(last_odom)) = (self.graph.last(), self.last_keyframe_odom) {
+            let corrected_from_world = last.world_from_sensor.compose(&last_odom.inverse());
+            self.stages.odometry.correct(&corrected_from_world);
+            self.last_keyframe_odom = Some(last.world_from_sensor);
+        }
+        // The map now holds the latest keyframe: its drift relative to the map starts again.
+        self.drift_covariance = Matrix3::zeros();
+        Ok(())
+    }
+}
+
+fn validate_scan(index: usize, scan: &ScanEvent) -> Result<(), PipelineError> {
+    let stamp = scan.scan.stamp;
+    if scan.scan.is_empty() {
+        return Err(PipelineError::EmptyScan { stamp, index });
+    }
+    if scan.beams < scan.scan.len() {
+        return Err(PipelineError::BadEvent {
+            index,
+            stamp,
+            what: format!(
+                "the scan has {} points but only {} beams; beams counts every beam fired",
+                scan.scan.len(),
+                scan.beams
+            ),
+        });
+    }
+    if let Some(i) =
+        scan.scan.points.iter().position(|p| p.p_in_sensor.iter().any(|v| !v.is_finite()))
+    {
+        return Err(PipelineError::BadEvent {
+            index,
+            stamp,
+            what: format!("point {i} is not finite"),
+        });
+    }
+    if !finite(&planar(&scan.base_from_sensor)) {
+        return Err(PipelineError::BadEvent {
+            index,
+            stamp,
+            what: "the sensor's mounting pose is not finite".into(),
+        });
+    }
+    if let Some(o) = &scan.odom_from_base
+        && !finite(o)
+    {
+        return Err(PipelineError::BadEvent {
+            index,
+            stamp,
+            what: format!("the embedded odometry pose {o:?} is not finite"),
+        });
+    }
+    Ok(())
+}
