@@ -16,7 +16,9 @@
 //! [graph]
 //! odometry_sigmas = [0.02, 0.02, 0.01]
 //! odometry_information_scale = 1.0
-//! loop_kernel = "cauchy"
+//! odometry_sigma_floor = [0.01, 0.01, 0.005]
+//! loop_sigma_floor = [0.05, 0.05, 0.02]
+//! loop_kernel = "huber"
 //! loop_kernel_width = 1.0
 //! prior_sigma = 0.001
 //!
@@ -134,15 +136,25 @@ pub enum LoopKernel {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GraphConfig {
-    /// Standard deviations `[x (m), y (m), θ (rad)]` of an odometry edge whose registration
-    /// gave no usable information (first scan, fallback to the motion guess, degenerate
-    /// information). Default `[0.02, 0.02, 0.01]`.
+    /// Standard deviations `[x (m), y (m), θ (rad)]` of the motion between keyframes as the
+    /// motion model alone knows it: the information of an odometry edge whose registration
+    /// gave none (fallback to the motion guess), and added to the registration's information
+    /// otherwise, so that a direction the registration is blind to (a corridor's axis) is
+    /// not free in the graph. Default `[0.02, 0.02, 0.01]`.
     pub odometry_sigmas: [f64; 3],
     /// Factor on the registration's information matrix for odometry edges. Default 1.0.
     pub odometry_information_scale: f64,
+    /// Standard deviations `[x (m), y (m), θ (rad)]` added (as variances) to the covariance of
+    /// every odometry edge: scan matching's own information (`JᵀJ/σ²`) ignores the map's
+    /// errors and is far too confident over a keyframe step. Default `[0.01, 0.01, 0.005]`.
+    pub odometry_sigma_floor: [f64; 3],
+    /// The same for loop edges. Default `[0.05, 0.05, 0.02]`.
+    pub loop_sigma_floor: [f64; 3],
     /// Factor on the loop closer's information matrix for loop edges. Default 1.0.
     pub loop_information_scale: f64,
-    /// Robust kernel of loop edges. Default Cauchy.
+    /// Robust kernel of loop edges. Default Huber: convex, so a true closure found with a
+    /// large residual still pulls the graph into place (a redescending kernel such as Cauchy
+    /// would leave it unweighted from the start), while a false one pulls with a bounded force.
     pub loop_kernel: LoopKernel,
     /// Its width (in units of the whitened residual, `√(rᵀΩr)`). Default 1.0.
     pub loop_kernel_width: f64,
@@ -156,8 +168,10 @@ impl Default for GraphConfig {
         Self {
             odometry_sigmas: [0.02, 0.02, 0.01],
             odometry_information_scale: 1.0,
+            odometry_sigma_floor: [0.01, 0.01, 0.005],
+            loop_sigma_floor: [0.05, 0.05, 0.02],
             loop_information_scale: 1.0,
-            loop_kernel: LoopKernel::Cauchy,
+            loop_kernel: LoopKernel::Huber,
             loop_kernel_width: 1.0,
             prior_sigma: 0.001,
         }
@@ -204,6 +218,15 @@ impl PipelineConfig {
         }
         for s in self.graph.odometry_sigmas {
             positive("graph.odometry_sigmas", s)?;
+        }
+        for s in self.graph.odometry_sigma_floor.iter().chain(&self.graph.loop_sigma_floor) {
+            if !(s.is_finite() && *s >= 0.0) {
+                return Err(PipelineError::Config {
+                    key: "graph.odometry_sigma_floor / graph.loop_sigma_floor",
+                    value: s.to_string(),
+                    expected: "non-negative and finite",
+                });
+            }
         }
         positive("graph.odometry_information_scale", self.graph.odometry_information_scale)?;
         positive("graph.loop_information_scale", self.graph.loop_information_scale)?;

@@ -233,7 +233,9 @@ impl KeyframeGraph {
     /// Takes the keyframe poses from optimised `values`.
     pub fn update_from(&mut self, values: &Values) -> Result<(), PipelineError> {
         for k in &mut self.keyframes {
-            k.world_from_sensor = *values.get(keyframe_key(k.id))?;
+            let v = values.get(keyframe_key(k.id))?.to_xytheta();
+            // Rebuilt from (x, y, θ): the rotation is exactly unit-norm again.
+            k.world_from_sensor = Se2::new(v.x, v.y, v.z);
         }
         Ok(())
     }

@@ -168,6 +168,31 @@ fn planar(p: &Se3) -> Se2 {
     Se2::new(t.x, t.y, r[(1, 0)].atan2(r[(0, 0)]))
 }
 
+/// `(Ω⁻¹ + diag(floor²))⁻¹`: the information with a floor on its covariance. `Ω` is positive
+/// definite (checked by the caller); with a zero floor it is returned unchanged.
+fn with_floor(information: &DMatrix<f64>, floor: &[f64; 3]) -> DMatrix<f64> {
+    if floor.iter().all(|s| *s == 0.0) {
+        return information.clone();
+    }
+    let Some(cov) = information.clone().cholesky().map(|c| c.inverse()) else {
+        return information.clone();
+    };
+    let cov = cov
+        + DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(3, floor.iter().map(|s| s * s)));
+    match cov.clone().cholesky().map(|c| c.inverse()) {
+        Some(info) => (&info + info.transpose()) * 0.5,
+        None => information.clone(),
+    }
+}
+
+/// The same pose rebuilt from `(x, y, θ)`, so that its rotation is exactly unit-norm again
+/// (composition does not renormalise `(cos θ, sin θ)`, and a pose that lost its norm would
+/// scale every translation composed onto it).
+fn renormalised(p: &Se2) -> Se2 {
+    let v = p.to_xytheta();
+    Se2::new(v.x, v.y, v.z)
+}
+
 fn finite(p: &Se2) -> bool {
     p.to_xytheta().iter().all(|v| v.is_finite())
 }
@@ -373,7 +398,7 @@ where
         if !registered && !self.scans.is_empty() {
             self.summary.fallbacks += 1;
         }
-        let pose = update.world_from_sensor;
+        let pose = renormalised(&update.world_from_sensor);
         if !finite(&pose) {
             return Err(PipelineError::Stage {
                 stage: "laser odometry",
@@ -394,7 +419,16 @@ where
                                 && slam_core::NoiseModel::from_information(m.clone()).is_ok()
                         });
                     let (info, scale) = match info {
-                        Some(m) => (m, self.config.graph.odometry_information_scale),
+                        // The step is known at least as well as the motion model knows it
+                        // (`odometry_sigmas`) in every direction, also those a corridor leaves
+                        // the registration blind to; then the floor on its covariance.
+                        Some(m) => (
+                            with_floor(
+                                &(m * self.config.graph.odometry_information_scale + &fallback),
+                                &self.config.graph.odometry_sigma_floor,
+                            ),
+                            1.0,
+                        ),
                         None => (fallback, 1.0),
                     };
                     self.graph.add_odometry_edge(last.id, measured, &info, scale)?;
@@ -472,14 +506,19 @@ where
             .map_err(|e| stage_err("loop closer", stamp)(Box::new(e)))?;
         let mut added = false;
         for c in closures {
-            let ok = c.information.shape() == (3, 3)
+            let usable = c.information.shape() == (3, 3)
                 && finite(&c.matched_from_query)
+                && slam_core::NoiseModel::from_information(c.information.clone()).is_ok();
+            let ok = usable
                 && self.graph.add_loop_edge(
                     c.matched,
                     c.query,
                     c.matched_from_query,
-                    &c.information,
-                    self.config.graph.loop_information_scale,
+                    &with_floor(
+                        &(&c.information * self.config.graph.loop_information_scale),
+                        &self.config.graph.loop_sigma_floor,
+                    ),
+                    1.0,
                 )?;
             if ok {
                 added = true;

@@ -16,7 +16,9 @@ max_odometry_wait_s = 0.5
 [graph]
 odometry_sigmas = [0.02, 0.02, 0.01]
 odometry_information_scale = 1.0
-loop_kernel = "cauchy"
+odometry_sigma_floor = [0.01, 0.01, 0.005]
+loop_sigma_floor = [0.05, 0.05, 0.02]
+loop_kernel = "huber"
 loop_kernel_width = 1.0
 prior_sigma = 0.001
 

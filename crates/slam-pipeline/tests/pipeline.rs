@@ -7,8 +7,31 @@ use common::*;
 use slam_core::{LieGroup, Se2, SensorEvent};
 use slam_pipeline::{EdgeKind, Pipeline, PipelineConfig, PipelineError, PipelineOutput, Variant};
 
+/// The default configuration without the covariance floors, so that edge information is
+/// exactly the stub's.
 fn config(variant: Variant) -> PipelineConfig {
-    PipelineConfig { variant, ..PipelineConfig::default() }
+    let mut c = PipelineConfig { variant, ..PipelineConfig::default() };
+    c.graph.odometry_sigma_floor = [0.0; 3];
+    c.graph.loop_sigma_floor = [0.0; 3];
+    c
+}
+
+#[test]
+fn the_covariance_floor_is_added_to_the_registration_covariance() {
+    let mut c = config(Variant::Lloa);
+    c.graph.odometry_sigma_floor = [0.1, 0.2, 0.05];
+    let mut p = Pipeline::new(c, stages(FakeOdometry::new(path(4), 2))).expect("valid");
+    for e in scans(4) {
+        p.push(e).expect("ok");
+    }
+    let out = p.finish().expect("ok");
+    let info = out.graph.edges()[0].information;
+    // The stub's information 100·I plus the motion model's 1/σ² (σ = 0.02, 0.02, 0.01),
+    // then the floor's σ² added to the covariance.
+    for (i, (s, m)) in [(0.1_f64, 0.02_f64), (0.2, 0.02), (0.05, 0.01)].iter().enumerate() {
+        let cov = 1.0 / (100.0 + 1.0 / (m * m)) + s * s;
+        assert!((info[(i, i)] - 1.0 / cov).abs() < 1e-9, "{info}");
+    }
 }
 
 fn scans(n: usize) -> Vec<SensorEvent> {
@@ -41,7 +64,11 @@ fn keyframes_get_odometry_edges_with_the_registration_information() {
         assert_eq!(e.kind, EdgeKind::Odometry);
         assert_eq!((e.from, e.to), (k as u64, k as u64 + 1));
         assert_se2_close(&e.measured, &poses[3 * k].between(&poses[3 * k + 3]), 1e-12);
-        assert_eq!(e.information, slam_core::nalgebra::Matrix3::identity() * 100.0);
+        // The stub's 100·I plus the motion model's diag(1/σ²) of the default sigmas.
+        let expected = slam_core::nalgebra::Matrix3::from_diagonal(
+            &slam_core::nalgebra::Vector3::new(100.0 + 2500.0, 100.0 + 2500.0, 100.0 + 10000.0),
+        );
+        assert!((e.information - expected).norm() < 1e-9, "{}", e.information);
     }
     // Without corrections, every scan's pose is the front end's.
     let traj = out.sensor_trajectory();
