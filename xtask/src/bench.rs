@@ -57,6 +57,12 @@ const BENCHES: &[Bench] = &[
         target: "deskew",
         about: "deskew: points per second, constant-velocity and IMU pose tables, 2-D and 3-D, one and all threads",
     },
+    Bench {
+        name: "slam",
+        package: "slam-cli",
+        target: "slam",
+        about: "slam run (lloa-pgo) on every shared CARMEN log: wall time and real-time factor",
+    },
 ];
 
 /// The default number of measured runs.

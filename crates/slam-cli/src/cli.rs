@@ -250,11 +250,13 @@ pub(crate) struct DatasetInfoArgs {
     pub(crate) path: PathBuf,
 }
 
-/// The four model variants of the paper's ablation (architecture.md §5).
+/// The model variants of the paper's ablation (architecture.md §5) and `lloa-pgo`.
 #[derive(Debug, Clone, Copy, ValueEnum)]
-pub(crate) enum Variant {
-    /// Laser odometry only, constant-velocity deskew.
+pub(crate) enum RunVariant {
+    /// Laser odometry only, constant-velocity motion.
     Lloa,
+    /// Laser odometry with loop closures and pose-graph optimisation.
+    LloaPgo,
     /// IMU deskew and IMU factor, PGO with loop closures.
     LloaImupiPgo,
     /// CBMeMBer map features and moving objects, PGO with loop closures.
@@ -266,12 +268,16 @@ pub(crate) enum Variant {
 /// Arguments of `slam run`.
 #[derive(Debug, Args)]
 pub(crate) struct RunArgs {
-    /// Dataset (CARMEN log or slam-sim folder).
-    pub(crate) dataset: PathBuf,
-    /// Model variant.
-    #[arg(long, value_enum, default_value = "lloa-imupi-pgo-cbmember")]
-    pub(crate) variant: Variant,
-    /// Output folder.
+    /// Dataset: a CARMEN log (.clf, plain/gz/bz2), a slam-sim folder, or sim:NAME[:SECONDS]
+    /// for a built-in simulated scenario (office, park, crowd, corridor; 120 s by default).
+    pub(crate) dataset: String,
+    /// Model variant (default: the config file's, else lloa-pgo).
+    #[arg(long, value_enum)]
+    pub(crate) variant: Option<RunVariant>,
+    /// Configuration file (TOML; see `slam run` docs for the keys and defaults).
+    #[arg(long)]
+    pub(crate) config: Option<PathBuf>,
+    /// Output folder (trajectory.tum, graph.g2o, map.png, config.toml).
     #[arg(long)]
     pub(crate) out: PathBuf,
 }

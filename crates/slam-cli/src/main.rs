@@ -6,6 +6,7 @@ mod deskew;
 mod eval;
 mod optimize;
 mod preint;
+mod run;
 mod sim;
 
 use std::process::ExitCode;
@@ -77,6 +78,7 @@ fn main() -> ExitCode {
         Command::Sim(args) => sim::run(args),
         Command::Eval { command } => eval::run(command),
         Command::Deskew(args) => deskew::run(args),
+        Command::Run(args) => run::run(args),
         other => return not_available(other),
     };
     match result {

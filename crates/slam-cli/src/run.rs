@@ -1,0 +1,377 @@
+//! `slam run DATASET --out DIR`: the SLAM pipeline end to end (architecture.md §7).
+//!
+//! The dataset kind is detected from the content: `sim:NAME[:SECONDS]` is a built-in simulated
+//! scenario (no data needed; slam-sim's world, 120 s by default); a folder is a `slam sim`
+//! folder; any other file is a CARMEN log (plain, gzip or bzip2). The stages are chosen here,
+//! in the composition root: the front end and loop closer, pgo-core's optimiser and its SE(2)
+//! factors. Writes `DIR/trajectory.tum` (the base pose of every scan, stamped with the scan's
+//! stamp: CARMEN's `ipc_timestamp`), `DIR/graph.g2o` (keyframes, odometry and loop edges),
+//! `DIR/map.png` (+ `.svg`: the occupancy grid with the trajectory) and `DIR/config.toml` (the
+//! configuration that ran). Progress goes to stderr.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use pgo_core::factors::{BetweenFactor, PriorFactor};
+use pgo_core::g2o::{
+    Dimension, Edge, EdgeKind as G2oEdgeKind, G2oGraph, QuaternionSemantics, Vertex,
+};
+use pgo_core::{Optimizer, OptimizerOptions};
+use serde::{Deserialize, Serialize};
+use serde_json::{Value, json};
+use slam_core::nalgebra::Vector3;
+use slam_core::{
+    Factor, Key, LieGroup, NoiseModel, RobustKernel, ScanEvent, Se2, Se3, SensorEvent, So3,
+    StampedPose, Trajectory,
+};
+use slam_pipeline::{
+    Pipeline, PipelineConfig, PipelineOutput, PoseGraphFactors, Stages, Variant, merge_streams,
+};
+
+use crate::cli::{RunArgs, RunVariant};
+
+/// The configuration file of `slam run` (TOML, every table optional, unknown keys refused):
+/// `[pipeline]` is slam-pipeline's [`PipelineConfig`], `[lidar]` lidar-odometry's
+/// `LidarConfig` (`[lidar.odometry]`, `[lidar.loop_closure]`), `[optimizer]` pgo-core's
+/// iteration limit. `DIR/config.toml` of every run is such a file with every value written out.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub(crate) struct RunConfig {
+    /// The pipeline.
+    pub(crate) pipeline: PipelineConfig,
+    /// The front end and the loop closer.
+    pub(crate) lidar: lidar_odometry::LidarConfig,
+    /// The back end.
+    pub(crate) optimizer: OptimizerConfig,
+}
+
+/// pgo-core's settings for the loop-closure optimisations.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub(crate) struct OptimizerConfig {
+    /// Levenberg–Marquardt iteration limit per optimisation. Default 20.
+    pub(crate) max_iterations: usize,
+}
+
+impl Default for OptimizerConfig {
+    fn default() -> Self {
+        Self { max_iterations: 20 }
+    }
+}
+
+/// pgo-core's SE(2) factors behind slam-pipeline's factor trait.
+#[derive(Debug, Default)]
+pub(crate) struct PgoFactors;
+
+impl PoseGraphFactors for PgoFactors {
+    type Error = slam_core::FactorError;
+    fn between(
+        &self,
+        from: Key<Se2>,
+        to: Key<Se2>,
+        measured: Se2,
+        noise: NoiseModel,
+        kernel: RobustKernel,
+    ) -> Result<Box<dyn Factor>, Self::Error> {
+        Ok(Box::new(BetweenFactor::new(from, to, measured, noise)?.with_kernel(kernel)))
+    }
+    fn prior(
+        &self,
+        key: Key<Se2>,
+        prior: Se2,
+        noise: NoiseModel,
+    ) -> Result<Box<dyn Factor>, Self::Error> {
+        Ok(Box::new(PriorFactor::new(key, prior, noise)?))
+    }
+}
+
+/// Where the events come from.
+enum Source {
+    /// A built-in scenario, simulated in memory, with its ground truth.
+    Sim { name: String, events: Vec<SensorEvent>, truth: Trajectory<Se3> },
+    /// A CARMEN log, streamed.
+    Carmen(PathBuf),
+}
+
+fn se3_of(p: &Se2) -> Se3 {
+    let t = p.translation();
+    Se3::new(So3::exp(&Vector3::new(0.0, 0.0, p.angle_rad())), Vector3::new(t.x, t.y, 0.0))
+}
+
+/// A built-in scenario `sim:NAME[:SECONDS]`: the scans (sensor = body) and the wheel odometry
+/// of slam-sim, merged into one stream, and the true body poses at the scan stamps.
+fn simulated(spec: &str) -> Result<Source> {
+    let mut parts = spec.splitn(2, ':');
+    let name = parts.next().unwrap_or_default();
+    let duration_s: f64 = match parts.next() {
+        Some(s) => s
+            .parse()
+            .with_context(|| format!("`{s}` in `sim:{spec}` is not a duration in seconds"))?,
+        None => 120.0,
+    };
+    let scenario: slam_sim::Scenario = name.parse()?;
+    let sim = slam_sim::Simulation::new(slam_sim::SimConfig {
+        duration_s,
+        ..slam_sim::SimConfig::new(scenario, 1)
+    })?;
+    let max_range_m = sim.config().lidar.max_range_m;
+    let mut scans = Vec::with_capacity(sim.n_sweeps());
+    let mut truth = Vec::with_capacity(sim.n_sweeps());
+    for i in 0..sim.n_sweeps() {
+        let sweep = sim.sweep(i)?;
+        let scan = sweep.to_timed_scan()?;
+        truth.push(StampedPose {
+            t: scan.stamp,
+            pose: se3_of(&sim.route().state_at(scan.stamp).world_from_body),
+        });
+        scans.push(Ok::<_, std::convert::Infallible>(SensorEvent::Scan(ScanEvent {
+            beams: sweep.beams.len(),
+            scan,
+            base_from_sensor: Se3::identity(),
+            max_range_m,
+            odom_from_base: None,
+        })));
+    }
+    let odometry: Vec<_> = sim
+        .odometry()
+        .into_iter()
+        .map(|r| Ok::<_, std::convert::Infallible>(SensorEvent::Odometry(r.odometry)))
+        .collect();
+    let events = merge_streams([scans.into_iter(), odometry.into_iter()])
+        .collect::<Result<Vec<_>, _>>()
+        .context("merging the simulated streams")?;
+    Ok(Source::Sim {
+        name: scenario.name().to_owned(),
+        events,
+        truth: Trajectory::from_poses(truth)?,
+    })
+}
+
+fn source(dataset: &str) -> Result<Source> {
+    if let Some(spec) = dataset.strip_prefix("sim:") {
+        return simulated(spec);
+    }
+    let path = PathBuf::from(dataset);
+    if path.is_dir() {
+        bail!(
+            "{} is a folder: reading slam-sim folders is not in this build yet; run the same \
+             scenario built in with `sim:NAME` (office, park, crowd, corridor)",
+            path.display()
+        );
+    }
+    if !path.is_file() {
+        bail!(
+            "{}: no such file (give a CARMEN log, a slam-sim folder or sim:NAME)",
+            path.display()
+        );
+    }
+    Ok(Source::Carmen(path))
+}
+
+fn variant_of(v: RunVariant) -> Variant {
+    match v {
+        RunVariant::Lloa => Variant::Lloa,
+        RunVariant::LloaPgo => Variant::LloaPgo,
+        RunVariant::LloaImupiPgo => Variant::LloaImupiPgo,
+        RunVariant::LloaPgoCbmember => Variant::LloaPgoCbmember,
+        RunVariant::LloaImupiPgoCbmember => Variant::LloaImupiPgoCbmember,
+    }
+}
+
+fn load_config(args: &RunArgs) -> Result<RunConfig> {
+    let mut config: RunConfig = match &args.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            toml::from_str(&text).with_context(|| format!("{}", path.display()))?
+        }
+        None => RunConfig::default(),
+    };
+    if let Some(v) = args.variant {
+        config.pipeline.variant = variant_of(v);
+    }
+    config.pipeline.validate()?;
+    config.lidar.validate()?;
+    Ok(config)
+}
+
+fn progress_bar(total_s: Option<f64>) -> indicatif::ProgressBar {
+    let bar = match total_s {
+        Some(s) => indicatif::ProgressBar::new((s * 10.0).ceil().max(1.0) as u64),
+        None => indicatif::ProgressBar::new_spinner(),
+    };
+    bar.set_draw_target(indicatif::ProgressDrawTarget::stderr_with_hz(4));
+    if let Ok(style) = indicatif::ProgressStyle::with_template(
+        "slam run {bar:40} {percent:>3}% of the data, {elapsed} elapsed, eta {eta} {msg}",
+    ) {
+        bar.set_style(style);
+    }
+    bar
+}
+
+/// Runs the command; returns the JSON report.
+pub(crate) fn run(args: &RunArgs) -> Result<Value> {
+    let config = load_config(args)?;
+    let source = source(&args.dataset)?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let stages = Stages {
+        odometry: lidar_odometry::LidarOdometry::new(config.lidar.odometry.clone())?,
+        loop_closer: lidar_odometry::LoopDetector::new(config.lidar.loop_closure.clone())?,
+        optimizer: Optimizer::new(OptimizerOptions {
+            max_iterations: config.optimizer.max_iterations,
+            ..OptimizerOptions::default()
+        }),
+        factors: PgoFactors,
+    };
+    let pipeline = Pipeline::new(config.pipeline.clone(), stages)?;
+    let started = Instant::now();
+    let (output, truth, name) = match source {
+        Source::Sim { name, events, truth } => {
+            let (t0, t1) = (events.first().map(|e| e.time()), events.last().map(|e| e.time()));
+            let total = t0.zip(t1).map(|(a, b)| b.seconds_since(a));
+            let bar = progress_bar(total);
+            let out =
+                pipeline.run(events.into_iter().map(Ok::<_, std::convert::Infallible>), |t| {
+                    if let Some(t0) = t0 {
+                        bar.set_position((t.seconds_since(t0) * 10.0) as u64);
+                    }
+                });
+            bar.finish_and_clear();
+            (out?, Some(truth), format!("sim:{name}"))
+        }
+        Source::Carmen(path) => {
+            let events = slam_datasets::carmen_events(&path, Default::default())
+                .with_context(|| format!("opening {}", path.display()))?;
+            let bar = progress_bar(None);
+            let mut t0 = None;
+            let out = pipeline.run(events, |t| {
+                let t0 = *t0.get_or_insert(t);
+                bar.set_message(format!("{:.0} s of data", t.seconds_since(t0)));
+                bar.tick();
+            });
+            bar.finish_and_clear();
+            (
+                out.with_context(|| format!("running on {}", path.display()))?,
+                None,
+                path.display().to_string(),
+            )
+        }
+    };
+    let wall_s = started.elapsed().as_secs_f64();
+    let trajectory = write_outputs(&output, &config, &args.out)?;
+    let s = &output.summary;
+    let ate = match &truth {
+        Some(truth) => Some(ate_rmse(truth, &trajectory)?),
+        None => None,
+    };
+    eprintln!(
+        "slam run: {name}, {}: {} scans, {} keyframes, {} loop closures, {:.1} s of data in \
+         {wall_s:.2} s ({:.1}× real time){}",
+        output.variant.name(),
+        s.scans,
+        s.keyframes,
+        s.loop_closures,
+        s.duration_s,
+        s.duration_s / wall_s,
+        ate.map(|a| format!(", ATE RMSE {a:.4} m")).unwrap_or_default()
+    );
+    Ok(json!({
+        "dataset": name,
+        "variant": output.variant.name(),
+        "scans": s.scans,
+        "keyframes": s.keyframes,
+        "loop_closures": s.loop_closures,
+        "optimizations": s.optimizations,
+        "fallbacks": s.fallbacks,
+        "odometry_guesses": s.odometry_guesses,
+        "duration_s": s.duration_s,
+        "wall_s": wall_s,
+        "realtime_factor": s.duration_s / wall_s,
+        "ate_rmse_m": ate,
+        "out": args.out.display().to_string(),
+    }))
+}
+
+/// The base trajectory as TUM poses, one per scan; scans with the stamp of the scan before
+/// them (a log's duplicates) keep the first pose.
+fn trajectory_of(output: &PipelineOutput) -> Result<Trajectory<Se3>> {
+    let mut poses: Vec<StampedPose<Se3>> = Vec::with_capacity(output.scans.len());
+    for (t, p) in output.base_trajectory() {
+        if poses.last().is_some_and(|last| last.t >= t) {
+            continue;
+        }
+        poses.push(StampedPose { t, pose: se3_of(&p) });
+    }
+    Ok(Trajectory::from_poses(poses)?)
+}
+
+fn write_outputs(
+    output: &PipelineOutput,
+    config: &RunConfig,
+    out: &Path,
+) -> Result<Trajectory<Se3>> {
+    let trajectory = trajectory_of(output)?;
+    let tum = out.join("trajectory.tum");
+    slam_datasets::write_tum(&tum, &trajectory)
+        .with_context(|| format!("writing {}", tum.display()))?;
+    let g2o = out.join("graph.g2o");
+    pgo_core::g2o::write_g2o_file(&g2o_graph(output), &g2o)
+        .with_context(|| format!("writing {}", g2o.display()))?;
+    let map = output.occupancy(&config.pipeline.occupancy)?;
+    let grid = eval::plot::OccupancyGrid {
+        width: map.width,
+        height: map.height,
+        resolution_m: map.resolution_m,
+        origin_m: map.origin_m,
+        cells: map.probabilities(),
+    };
+    let path: Vec<(f64, f64)> = output
+        .base_trajectory()
+        .iter()
+        .map(|(_, p)| (p.translation().x, p.translation().y))
+        .collect();
+    // At most 4000 pixels across: one pixel per cell, or fewer cells per pixel... the grid is
+    // drawn at one pixel per cell (a 200 m × 200 m map at 5 cm is 4000 px).
+    let figure = eval::plot::occupancy_figure(&grid, &path, 1)?;
+    figure.write(&out.join("map"))?;
+    let text = toml::to_string(config).context("writing the configuration")?;
+    std::fs::write(out.join("config.toml"), text)
+        .with_context(|| format!("writing {}", out.join("config.toml").display()))?;
+    Ok(trajectory)
+}
+
+/// The keyframe graph as a g2o graph (`VERTEX_SE2` per keyframe, `EDGE_SE2` per edge, keyframe
+/// 0 fixed).
+fn g2o_graph(output: &PipelineOutput) -> G2oGraph {
+    let mut g = G2oGraph::new(Dimension::Two, QuaternionSemantics::Gtsam);
+    for k in output.graph.keyframes() {
+        g.set_vertex(k.id as u32, Vertex::Se2(k.world_from_sensor));
+    }
+    for e in output.graph.edges() {
+        g.edges.push(Edge {
+            line: 0,
+            kind: G2oEdgeKind::Se2 {
+                from: e.from as u32,
+                to: e.to as u32,
+                measurement: e.measured,
+                information: e.information,
+            },
+        });
+    }
+    if !output.graph.keyframes().is_empty() {
+        g.fixed.insert(0);
+    }
+    g
+}
+
+/// ATE RMSE (m) of the estimate against the truth after an SE(2) alignment (evo's
+/// `--align` in the plane), poses associated by stamp.
+fn ate_rmse(truth: &Trajectory<Se3>, estimate: &Trajectory<Se3>) -> Result<f64> {
+    let options = eval::ape::ApeOptions {
+        align: eval::AlignOptions::new(eval::Alignment::Se2),
+        ..Default::default()
+    };
+    Ok(eval::ape::ape(truth, estimate, &options)?.stats.rmse)
+}
