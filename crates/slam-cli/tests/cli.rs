@@ -29,7 +29,6 @@ fn unbuilt_commands_exit_2_and_name_what_is_missing() {
     let cases: &[(&[&str], &str)] = &[
         (&["track", "--scenario", "s.json"], "rfs-cbmember"),
         (&["dataset", "info", "x.clf"], "slam-datasets"),
-        (&["run", "x.clf", "--out", "d"], "slam-pipeline"),
     ];
     for (args, capability) in cases {
         let out = slam(args);
