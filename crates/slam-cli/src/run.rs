@@ -1,8 +1,9 @@
 //! `slam run DATASET --out DIR`: the SLAM pipeline end to end (architecture.md §7).
 //!
 //! The dataset kind is detected from the content: `sim:NAME[:SECONDS]` is a built-in simulated
-//! scenario (no data needed; slam-sim's world, 120 s by default); a folder is a `slam sim`
-//! folder; any other file is a CARMEN log (plain, gzip or bzip2). The stages are chosen here,
+//! scenario (no data needed; slam-sim's world, 120 s by default); any other file is a CARMEN
+//! log (plain, gzip or bzip2). A `slam sim` folder is refused with a message until
+//! slam-datasets has its reader (run the same scenario built in instead). The stages are chosen here,
 //! in the composition root: the front end and loop closer, pgo-core's optimiser and its SE(2)
 //! factors. Writes `DIR/trajectory.tum` (the base pose of every scan, stamped with the scan's
 //! stamp: CARMEN's `ipc_timestamp`), `DIR/graph.g2o` (keyframes, odometry and loop edges),
