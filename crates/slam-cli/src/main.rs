@@ -2,6 +2,7 @@
 #![warn(missing_docs)]
 
 mod cli;
+mod dataset;
 mod deskew;
 mod eval;
 mod optimize;
@@ -79,6 +80,7 @@ fn main() -> ExitCode {
         Command::Eval { command } => eval::run(command),
         Command::Deskew(args) => deskew::run(args),
         Command::Run(args) => run::run(args),
+        Command::Dataset { command: DatasetCommand::Info(args) } => dataset::info(args),
         other => return not_available(other),
     };
     match result {

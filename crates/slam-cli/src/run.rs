@@ -1,9 +1,9 @@
 //! `slam run DATASET --out DIR`: the SLAM pipeline end to end (architecture.md §7).
 //!
 //! The dataset kind is detected from the content: `sim:NAME[:SECONDS]` is a built-in simulated
-//! scenario (no data needed; slam-sim's world, 120 s by default); any other file is a CARMEN
-//! log (plain, gzip or bzip2). A `slam sim` folder is refused with a message until
-//! slam-datasets has its reader (run the same scenario built in instead). The stages are chosen here,
+//! scenario (no data needed; slam-sim's world, 120 s by default); a folder is a `slam sim`
+//! folder (ATE against its `groundtruth.tum`); any other file is a CARMEN log (plain, gzip or
+//! bzip2). The stages are chosen here,
 //! in the composition root: the front end and loop closer, pgo-core's optimiser and its SE(2)
 //! factors. Writes `DIR/trajectory.tum` (the base pose of every scan, stamped with the scan's
 //! stamp: CARMEN's `ipc_timestamp`), `DIR/graph.g2o` (keyframes, odometry and loop edges),
@@ -93,6 +93,8 @@ enum Source {
     Sim { name: String, events: Vec<SensorEvent>, truth: Trajectory<Se3> },
     /// A CARMEN log, streamed.
     Carmen(PathBuf),
+    /// A `slam sim` folder, streamed, with its ground truth.
+    Folder(PathBuf),
 }
 
 fn se3_of(p: &Se2) -> Se3 {
@@ -155,11 +157,7 @@ fn source(dataset: &str) -> Result<Source> {
     }
     let path = PathBuf::from(dataset);
     if path.is_dir() {
-        bail!(
-            "{} is a folder: reading slam-sim folders is not in this build yet; run the same \
-             scenario built in with `sim:NAME` (office, park, crowd, corridor)",
-            path.display()
-        );
+        return Ok(Source::Folder(path));
     }
     if !path.is_file() {
         bail!(
@@ -256,6 +254,24 @@ pub(crate) fn run(args: &RunArgs) -> Result<Value> {
             (
                 out.with_context(|| format!("running on {}", path.display()))?,
                 None,
+                path.display().to_string(),
+            )
+        }
+        Source::Folder(path) => {
+            let events = slam_datasets::sim_events(&path)
+                .with_context(|| format!("opening {}", path.display()))?;
+            let truth = slam_datasets::read_tum(&path.join("groundtruth.tum"))?;
+            let bar = progress_bar(None);
+            let mut t0 = None;
+            let out = pipeline.run(events, |t| {
+                let t0 = *t0.get_or_insert(t);
+                bar.set_message(format!("{:.0} s of data", t.seconds_since(t0)));
+                bar.tick();
+            });
+            bar.finish_and_clear();
+            (
+                out.with_context(|| format!("running on {}", path.display()))?,
+                Some(truth),
                 path.display().to_string(),
             )
         }

@@ -26,10 +26,7 @@ fn help_lists_every_subcommand() {
 
 #[test]
 fn unbuilt_commands_exit_2_and_name_what_is_missing() {
-    let cases: &[(&[&str], &str)] = &[
-        (&["track", "--scenario", "s.json"], "rfs-cbmember"),
-        (&["dataset", "info", "x.clf"], "slam-datasets"),
-    ];
+    let cases: &[(&[&str], &str)] = &[(&["track", "--scenario", "s.json"], "rfs-cbmember")];
     for (args, capability) in cases {
         let out = slam(args);
         assert_eq!(out.status.code(), Some(2), "{args:?}");

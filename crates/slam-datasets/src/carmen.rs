@@ -15,7 +15,7 @@
 //!   no maximum range: beams at or above [`CarmenOptions::flaser_max_range_m`] (default 50 m)
 //!   and beams ≤ 0 are "no return" and dropped from the scan (they are still counted in
 //!   [`ScanEvent::beams`]). Intel's no-return beams read 81.83 m and its longest return is
-//!   26.3 m; ACES's no-return beams read 50.00 m: 50 m is right for both.
+//!   26.37 m; ACES's no-return beams read 50.00 m: 50 m is right for both.
 //! * `ROBOTLASER1 type start_angle fov resolution max_range accuracy remission_mode n r_1 … r_n
 //!   m e_1 … e_m laser_x laser_y laser_theta robot_x robot_y robot_theta tv rv
 //!   forward_safety_dist side_safety_dist turn_axis`: beam `i` at `start_angle + i·resolution`,
@@ -34,7 +34,10 @@
 //! `robot_x robot_y robot_theta` for ROBOTLASER1); `base_from_sensor` is `robot⁻¹ · laser` from
 //! the laser and robot pose fields when they differ, the identity when they are equal. In
 //! intel and aces they are equal in every message (and both logs say
-//! `PARAM robot_frontlaser_offset 0.0`), so the laser is the base.
+//! `PARAM robot_frontlaser_offset 0.0`), so the laser is the base. An `RLASER` is read the
+//! same way, in the rear laser's own frame: its mounting (facing backwards) is known only if
+//! the log writes its laser pose with the turned heading; a log that writes equal poses gets
+//! the identity, which is wrong for a rear laser (neither shared log has one).
 //!
 //! The Intel log is not in time order (631 FLASER and 602 ODOM messages step back, by up to
 //! 0.9 s): the streaming events go through [`Reordered`] (window

@@ -42,8 +42,8 @@ pub enum DatasetError {
     },
     /// A timestamp that does not increase over the previous line's.
     #[error(
-        "{file}: line {line}: timestamp {got} does not increase over the previous pose's ({prev}); \
-         sort the file by time and drop duplicate stamps"
+        "{file}: line {line}: timestamp {got} does not increase over the previous line's ({prev}); \
+         sort the file by time (and, where times must increase, drop duplicate stamps)"
     )]
     NonMonotonicTime {
         /// The file.
@@ -73,6 +73,14 @@ pub enum DatasetError {
         released: Timestamp,
         /// The window in force.
         window: TimeDelta,
+    },
+    /// A path whose content is of no dataset kind this crate reads.
+    #[error("{file}: not a dataset this toolkit reads: {reason}")]
+    UnknownKind {
+        /// The path.
+        file: String,
+        /// What was found.
+        reason: String,
     },
     /// A quaternion of zero norm.
     #[error("{file}: line {line}: quaternion (qx qy qz qw) has zero norm")]
