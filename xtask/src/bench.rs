@@ -64,6 +64,12 @@ const BENCHES: &[Bench] = &[
         target: "track",
         about: "rfs-cbmember: ms per step of the GM-CBMeMBer on Vo et al.'s linear scenario, clutter 10 and 30",
     },
+    Bench {
+        name: "slam",
+        package: "slam-cli",
+        target: "slam",
+        about: "slam run (lloa-pgo) on every shared CARMEN log: wall time and real-time factor",
+    },
 ];
 
 /// The default number of measured runs.

@@ -1,6 +1,5 @@
-//! The `slam` binary's contract while its capabilities are being built: `--help` lists every
-//! subcommand of architecture.md §7, and each one that is not built yet exits with status 2,
-//! names the missing capability on stderr and prints nothing on stdout.
+//! The `slam` binary's contract: `--help` lists every subcommand of architecture.md §7, and
+//! usage errors exit with status 2 and name the offending argument.
 
 use std::process::{Command, Output};
 
@@ -22,20 +21,6 @@ fn help_lists_every_subcommand() {
     }
     let dataset = String::from_utf8(slam(&["dataset", "--help"]).stdout).expect("utf-8");
     assert!(dataset.lines().any(|l| l.trim_start().starts_with("info")));
-}
-
-#[test]
-fn unbuilt_commands_exit_2_and_name_what_is_missing() {
-    let cases: &[(&[&str], &str)] = &[
-        (&["run", "x.clf", "--out", "d"], "slam-pipeline"),
-    ];
-    for (args, capability) in cases {
-        let out = slam(args);
-        assert_eq!(out.status.code(), Some(2), "{args:?}");
-        assert!(out.stdout.is_empty(), "{args:?} printed on stdout");
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(err.contains("not available yet") && err.contains(capability), "{args:?}: {err}");
-    }
 }
 
 #[test]
