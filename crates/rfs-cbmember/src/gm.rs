@@ -12,7 +12,9 @@
 //!   `r_U(z) = Σ_i r_i(1 − r_i)/(1 − r_i ρ_i)² ⟨p_i, ψ_z⟩ / (κ(z) + Σ_i r_i/(1 − r_i ρ_i) ⟨p_i, ψ_z⟩)`
 //!   and density `∝ Σ_i r_i/(1 − r_i) p_i ψ_z` (Kalman-updated components of every track);
 //! * **management** (§C.5): drop `r ≤ 10⁻³`, prune/merge/cap each mixture, cap the number of
-//!   Bernoullis (largest `r`), clip `r` to `[10⁻³, 0.999]`;
+//!   Bernoullis (largest `r`), clip `r` to `[10⁻³, 0.999]`; optionally
+//!   ([`GmConfig::pool_legacy`], not in the paper) a legacy Bernoulli's existence is pooled into
+//!   the updated Bernoulli that took its label;
 //! * **labels** (theory.md §D.4 item 3): a legacy Bernoulli keeps its label; an updated one
 //!   takes the label of the predicted Bernoulli contributing most of its weight; of several
 //!   Bernoullis sharing a label the updated one with the largest association weight keeps it
@@ -70,6 +72,18 @@ pub struct GmConfig {
     /// ([`GmBernoulli::shadowed_by`]; theory.md §D.4 item 3, "keep the larger r"). The
     /// toolbox has no labels and reports them all (`false`).
     pub one_per_origin: bool,
+    /// Pool a legacy Bernoulli's existence into the measurement-updated Bernoulli that kept its
+    /// label, keeping the updated density (default `false`, the published filter). Not in Vo,
+    /// Vo & Cantoni: the legacy (missed-detection) and the detection Bernoulli of one predicted
+    /// track are mutually exclusive hypotheses about one object, which the multi-Bernoulli
+    /// treats as independent. At `p_D = 0.98` the split `r_L = r(1 − p_D)/(1 − r p_D)` (0.39 at
+    /// `r = 0.97`) means a single missed detection drops both to a few percent; pooled, the
+    /// track's `r` stays near `existence_max` and one miss leaves `r_L ≈ 0.64`. The legacy's
+    /// predicted density is dropped: the exact Bernoulli-filter weight of the miss hypothesis,
+    /// `∝ (1 − p_D) κ(z)` against `p_D ⟨p, g_z⟩`, is negligible when a measurement fits. Only
+    /// legacy Bernoullis are pooled; updated Bernoullis sharing a label (clutter in the gate,
+    /// crossing targets) stay separate, since pooling those absorbs new targets into old ones.
+    pub pool_legacy: bool,
 }
 
 impl Default for GmConfig {
@@ -84,6 +98,7 @@ impl Default for GmConfig {
             update: GaussianUpdate::Kalman,
             extraction: Extraction::MapCardinality,
             one_per_origin: true,
+            pool_legacy: false,
         }
     }
 }
@@ -475,9 +490,39 @@ impl<const NX: usize, const NZ: usize, M: ModelSet<NX, NZ>> GmCbmember<NX, NZ, M
                 self.tracks[k].label = l;
             }
         }
+        if cfg.pool_legacy {
+            self.pool_legacy();
+        }
         for t in &mut self.tracks {
             t.existence = t.existence.clamp(cfg.existence_min, cfg.existence_max);
         }
+    }
+
+    /// [`GmConfig::pool_legacy`]: each shadowed legacy Bernoulli's existence goes to the
+    /// Bernoulli holding its label (a measurement-updated one), whose density is kept.
+    fn pool_legacy(&mut self) {
+        let holder: std::collections::HashMap<u64, usize> = (0..self.tracks.len())
+            .filter(|&k| self.tracks[k].shadowed_by.is_none())
+            .map(|k| (self.tracks[k].label, k))
+            .collect();
+        let mut pooled = vec![false; self.tracks.len()];
+        for k in 0..self.tracks.len() {
+            let t = &self.tracks[k];
+            if t.association_weight != 0.0 {
+                continue;
+            }
+            if let Some(&h) = t.shadowed_by.and_then(|l| holder.get(&l)) {
+                let r = t.existence;
+                self.tracks[h].existence += r;
+                pooled[k] = true;
+            }
+        }
+        let mut k = 0;
+        self.tracks.retain(|_| {
+            k += 1;
+            !pooled[k - 1]
+        });
+        self.tracks.sort_by(|a, b| b.existence.total_cmp(&a.existence));
     }
 
     /// One whole step: predict over `dt_s`, then update with `measurements`.

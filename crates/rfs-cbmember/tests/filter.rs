@@ -353,3 +353,44 @@ fn measurement_driven_birth_follows_unexplained_measurements() {
     f.update_with(&[Vector2::new(102.0, 99.0)]).unwrap();
     assert!(f.associations()[0].r_updated > 0.3);
 }
+
+/// Runs one target (no clutter measurements) for 20 detected steps, then one missed step;
+/// returns the estimates after the miss and the largest existence after the last detection.
+fn one_missed_detection(config: GmConfig) -> (usize, f64) {
+    let mut f = GmCbmember::<4, 2, _>::new(
+        LinearExample::default().models(),
+        config,
+        Timestamp::from_nanos(0),
+    )
+    .unwrap();
+    let mut x = Vector4::new(400.0, -10.0, -600.0, 5.0);
+    let fm = LinearMotion::constant_velocity_2d(1.0, 5.0).f;
+    let mut rng = slam_testkit::rng(5);
+    for _ in 1..=20 {
+        x = fm * x;
+        let n = Vector2::new(
+            10.0 * rfs_cbmember::gaussian::standard_normal(&mut rng),
+            10.0 * rfs_cbmember::gaussian::standard_normal(&mut rng),
+        );
+        f.step(1.0, &[Vector2::new(x[0], x[2]) + n]).unwrap();
+    }
+    let r_max = f.existences().into_iter().fold(0.0, f64::max);
+    f.step(1.0, &[]).unwrap();
+    (f.estimates().len(), r_max)
+}
+
+#[test]
+fn pooling_the_legacy_existence_survives_one_missed_detection() {
+    // The published filter: at p_D = 0.98 a detected track's existence is split between the
+    // legacy and the updated Bernoulli (r_L = r(1 − p_D)/(1 − r p_D) ≈ 0.4 at r ≈ 0.97), so a
+    // single miss drops both and the target is lost.
+    let (n, r) = one_missed_detection(GmConfig::default());
+    eprintln!("published: {n} estimates after the miss, largest r before {r}");
+    assert!(r < 0.95, "split existence {r}");
+    assert_eq!(n, 0);
+    // Pooled: one Bernoulli at the clip, and after a miss r_L ≈ 0.64 keeps the target.
+    let (n, r) = one_missed_detection(GmConfig { pool_legacy: true, ..GmConfig::default() });
+    eprintln!("pooled: {n} estimates after the miss, largest r before {r}");
+    assert!(r > 0.99, "pooled existence {r}");
+    assert_eq!(n, 1);
+}

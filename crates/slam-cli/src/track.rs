@@ -5,7 +5,8 @@
 //! The filter's models are the scenario's: Vo et al.'s linear example (constant velocity with
 //! `sigma_v`, position measurements with `sigma_z`, `p_d`, `p_s`, the birth terms with existence
 //! `birth.weight`, clutter `clutter_rate` uniform on `region²`); the toolbox's component
-//! management and MAP-cardinality extraction (rfs-cbmember's defaults). `--filter gm` (default)
+//! management and MAP-cardinality extraction (rfs-cbmember's defaults) with the legacy
+//! existence pooled into the updated Bernoulli ([`gm_config`]). `--filter gm` (default)
 //! is the Gaussian-mixture filter with the Kalman update, `--filter smc` the particle filter
 //! (1000/300 particles, seeded by `--seed`).
 
@@ -50,6 +51,13 @@ pub(crate) fn linear_example(sc: &TrackingScenario) -> Result<LinearExample> {
         birth_means: means,
         birth_cov_diag: [d[0], d[1], d[2], d[3]],
     })
+}
+
+/// The GM-CBMeMBer settings of `slam track`: rfs-cbmember's defaults (the toolbox's) with
+/// `pool_legacy` (a missed detection no longer loses a confirmed track; see
+/// [`GmConfig::pool_legacy`]). One configuration for every scenario.
+pub(crate) fn gm_config() -> GmConfig {
+    GmConfig { pool_legacy: true, ..GmConfig::default() }
 }
 
 /// The per-step result of a run.
@@ -121,7 +129,7 @@ fn mean(v: &[f64]) -> f64 {
 pub(crate) fn run(args: &TrackArgs) -> Result<Value> {
     let sc = read_tracking_scenario(&args.scenario)?;
     let run = match args.filter {
-        TrackFilter::Gm => run_gm(&sc, GmConfig::default())?,
+        TrackFilter::Gm => run_gm(&sc, gm_config())?,
         TrackFilter::Smc => run_smc(&sc, SmcConfig { seed: args.seed, ..SmcConfig::default() })?,
     };
     let truth: Vec<usize> = (1..=sc.steps).map(|k| sc.truth[k].len()).collect();
