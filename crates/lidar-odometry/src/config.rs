@@ -318,8 +318,9 @@ pub struct LoopClosureConfig {
     /// area, the search's main cost, grows with the square of the reach. Default 20.
     pub match_range_m: f64,
     /// Correlative score (mean likelihood of the query points, in [0, 1]) a match needs.
-    /// Default 0.75 (in the tests a right match scores 0.89 and a look-alike room sharing
-    /// its outer walls 0.68).
+    /// Default 0.7 (in the tests a right match scores 0.89 and a look-alike room sharing
+    /// its outer walls 0.68; on ACES 0.75 verifies 49 closures and leaves 0.54 m of relations
+    /// error, 0.7 verifies 195 and gives 0.038 m, with Intel unchanged at 0.0132 m).
     pub min_score: f64,
     /// Correspondence distance of the ICP refinement (m). Default 0.3.
     pub refine_max_distance_m: f64,
@@ -358,7 +359,7 @@ impl Default for LoopClosureConfig {
             coarse_factor: 4,
             query_voxel_m: 0.05,
             match_range_m: 20.0,
-            min_score: 0.75,
+            min_score: 0.7,
             refine_max_distance_m: 0.3,
             refine_kernel_m: 0.05,
             min_inlier_ratio: 0.8,
