@@ -3,7 +3,7 @@
 
 Regenerate (from the repository root; VENV is the reference venv, default `.venv-reference`):
 
-    VENV=/tmp/venv-reference tools/reference-fixtures/tracking_fixtures.py
+    python3 tools/reference-fixtures/tracking_fixtures.py
 
 For every (seed, clutter rate) below it runs `../shared/tools/reference/cbmember_stonesoup.py
 --seed S --clutter L --scenario-out F --out G` once and writes, under
