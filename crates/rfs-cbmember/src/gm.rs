@@ -466,30 +466,7 @@ impl<const NX: usize, const NZ: usize, M: ModelSet<NX, NZ>> GmCbmember<NX, NZ, M
         self.tracks.truncate(cfg.max_tracks);
         // Of the Bernoullis sharing a label, the one with the largest association weight (then
         // the larger r) keeps it: r_U(z) hardly depends on how well z fits, the weight does.
-        let mut keeper: std::collections::HashMap<u64, usize> = std::collections::HashMap::new();
-        for k in 0..self.tracks.len() {
-            let t = &self.tracks[k];
-            keeper
-                .entry(t.label)
-                .and_modify(|best| {
-                    let b = &self.tracks[*best];
-                    if t.association_weight > b.association_weight
-                        || (t.association_weight == b.association_weight
-                            && t.existence > b.existence)
-                    {
-                        *best = k;
-                    }
-                })
-                .or_insert(k);
-        }
-        for k in 0..self.tracks.len() {
-            let label = self.tracks[k].label;
-            if keeper[&label] != k {
-                let l = self.fresh_label();
-                self.tracks[k].shadowed_by = Some(label);
-                self.tracks[k].label = l;
-            }
-        }
+        crate::labels::resolve_shared_labels(&mut self.tracks, &mut self.next_label);
         if cfg.pool_legacy {
             self.pool_legacy();
         }
@@ -643,5 +620,18 @@ impl<const NX: usize, const NZ: usize, M: ModelSet<NX, NZ>> MultiTargetFilter
     }
     fn expected_cardinality(&self) -> f64 {
         GmCbmember::expected_cardinality(self)
+    }
+}
+
+impl<const NX: usize> crate::labels::Labelled for GmBernoulli<NX> {
+    fn label(&self) -> u64 {
+        self.label
+    }
+    fn rank(&self) -> (f64, f64) {
+        (self.association_weight, self.existence)
+    }
+    fn relabel(&mut self, label: u64, from: u64) {
+        self.shadowed_by = Some(from);
+        self.label = label;
     }
 }

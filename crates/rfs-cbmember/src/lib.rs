@@ -7,6 +7,7 @@ pub mod cardinality;
 pub mod error;
 pub mod gaussian;
 pub mod gm;
+mod labels;
 pub mod model;
 pub mod scenarios;
 pub mod smc;

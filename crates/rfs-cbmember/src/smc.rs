@@ -363,30 +363,7 @@ impl<const NX: usize, const NZ: usize, M: ModelSet<NX, NZ>> SmcCbmember<NX, NZ, 
         self.tracks.retain(|t| t.existence > cfg.prune_existence && t.existence.is_finite());
         self.tracks.sort_by(|a, b| b.existence.total_cmp(&a.existence));
         self.tracks.truncate(cfg.max_tracks);
-        let mut keeper: std::collections::HashMap<u64, usize> = std::collections::HashMap::new();
-        for k in 0..self.tracks.len() {
-            let t = &self.tracks[k];
-            keeper
-                .entry(t.label)
-                .and_modify(|best| {
-                    let b = &self.tracks[*best];
-                    if t.association_weight > b.association_weight
-                        || (t.association_weight == b.association_weight
-                            && t.existence > b.existence)
-                    {
-                        *best = k;
-                    }
-                })
-                .or_insert(k);
-        }
-        for k in 0..self.tracks.len() {
-            let label = self.tracks[k].label;
-            if keeper[&label] != k {
-                let l = self.fresh_label();
-                self.tracks[k].shadowed_by = Some(label);
-                self.tracks[k].label = l;
-            }
-        }
+        crate::labels::resolve_shared_labels(&mut self.tracks, &mut self.next_label);
         for t in &mut self.tracks {
             t.existence = t.existence.clamp(cfg.existence_min, cfg.existence_max);
         }
@@ -446,5 +423,18 @@ impl<const NX: usize, const NZ: usize, M: ModelSet<NX, NZ>> MultiTargetFilter
     }
     fn expected_cardinality(&self) -> f64 {
         SmcCbmember::expected_cardinality(self)
+    }
+}
+
+impl<const NX: usize> crate::labels::Labelled for SmcBernoulli<NX> {
+    fn label(&self) -> u64 {
+        self.label
+    }
+    fn rank(&self) -> (f64, f64) {
+        (self.association_weight, self.existence)
+    }
+    fn relabel(&mut self, label: u64, from: u64) {
+        self.shadowed_by = Some(from);
+        self.label = label;
     }
 }
