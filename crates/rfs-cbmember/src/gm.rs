@@ -15,12 +15,13 @@
 //!   Bernoullis (largest `r`), clip `r` to `[10⁻³, 0.999]`; optionally
 //!   ([`GmConfig::pool_legacy`], not in the paper) a legacy Bernoulli's existence is pooled into
 //!   the updated Bernoulli that took its label;
-//! * **labels** (theory.md §D.4 item 3): a legacy Bernoulli keeps its label; an updated one
-//!   takes the label of the predicted Bernoulli contributing most of its weight; of several
-//!   Bernoullis sharing a label the updated one with the largest association weight keeps it
-//!   (theory.md says "the larger r", but `r_U(z)` hardly depends on how well `z` fits, so a
-//!   clutter measurement next to a target would win half the time) and the others get fresh
-//!   labels and are marked as shadowed, so a label follows one object over time.
+//! * **labels** (theory.md §D.4 item 3; module `labels`): a legacy Bernoulli keeps its label;
+//!   the updated ones take the labels of their origins, one-to-one, by the most likely
+//!   assignment to the predicted Bernoullis in whose gate their measurements fell (one whose
+//!   measurement is left without a candidate is shadowed); of a legacy and an updated
+//!   Bernoulli sharing a label the updated one keeps it (theory.md says "the larger r", but
+//!   `r_U(z)` hardly depends on how well `z` fits) and the other gets a fresh label and is
+//!   marked as shadowed, so a label follows one object over time.
 
 use nalgebra::{SMatrix, SVector};
 use slam_core::stages::TrackEstimate;
@@ -370,17 +371,26 @@ impl<const NX: usize, const NZ: usize, M: ModelSet<NX, NZ>> GmCbmember<NX, NZ, M
             r.iter().zip(&rho).map(|(r, p)| r * (1.0 - r) / (1.0 - r * p).powi(2)).collect();
 
         let mut updated: Vec<GmBernoulli<NX>> = Vec::new();
-        let mut updated_label_track: Vec<usize> = Vec::new();
+        let mut largest_share: Vec<usize> = Vec::new();
         let mut associations = Vec::with_capacity(measurements.len());
         let mut share = vec![0.0; self.tracks.len()];
+        let mut gated = vec![false; self.tracks.len()];
+        let mut origin = vec![0.0; self.tracks.len()];
+        // Per updated Bernoulli, its origin candidates (module `labels`): the predicted tracks
+        // in whose gate its measurement fell, with the weights `r/(1 − rρ) ⟨p, ψ_z⟩` of the
+        // hypotheses that they produced it, and the clutter weight `κ(z)`.
+        let mut candidates: Vec<Vec<(usize, f64)>> = Vec::new();
+        let mut clutter: Vec<f64> = Vec::new();
         let mut innovations: Vec<(usize, SVector<f64, NZ>, f64)> = Vec::new();
         for z in measurements {
             innovations.clear();
             let mut in_gate = false;
+            gated.iter_mut().for_each(|g| *g = false);
             for (c, p) in prepared.iter().enumerate() {
                 let nu = meas_model.innovation(z, &p.z_hat);
                 let d2 = (nu.transpose() * p.s_inv * nu)[0];
                 in_gate |= d2 <= self.gate;
+                gated[p.track] |= d2 <= self.gate;
                 let q = (p.log_norm - 0.5 * d2).exp();
                 if q > 0.0 {
                     innovations.push((c, nu, q));
@@ -396,12 +406,14 @@ impl<const NX: usize, const NZ: usize, M: ModelSet<NX, NZ>> GmCbmember<NX, NZ, M
             }
             let (mut num, mut den) = (0.0, 0.0);
             share.iter_mut().for_each(|s| *s = 0.0);
+            origin.iter_mut().for_each(|o| *o = 0.0);
             let mut mixture = Vec::with_capacity(innovations.len());
             for &(c, nu, q) in &innovations {
                 let p = &prepared[c];
                 let psi = p.weight * p.p_d * q;
                 num += w_num[p.track] * psi;
                 den += w_den[p.track] * psi;
+                origin[p.track] += w_den[p.track] * psi;
                 let w = w_density[p.track] * psi;
                 share[p.track] += w;
                 mixture.push(Gaussian {
@@ -425,8 +437,17 @@ impl<const NX: usize, const NZ: usize, M: ModelSet<NX, NZ>> GmCbmember<NX, NZ, M
                 shadowed_by: None,
                 association_weight: share[best],
             });
-            updated_label_track.push(best);
+            largest_share.push(best);
+            candidates.push(
+                (0..origin.len())
+                    .filter(|&t| gated[t] && origin[t] > 0.0 && origin[t].is_finite())
+                    .map(|t| (t, origin[t]))
+                    .collect(),
+            );
+            clutter.push(kappa);
         }
+        let objects = crate::labels::objects(&self.tracks);
+        let origins = crate::labels::assign_origins(&candidates, &clutter, &objects);
         // Legacy tracks (eq. (13)-(14)).
         let mut tracks = std::mem::take(&mut self.tracks);
         for (i, track) in tracks.iter_mut().enumerate() {
@@ -444,8 +465,19 @@ impl<const NX: usize, const NZ: usize, M: ModelSet<NX, NZ>> GmCbmember<NX, NZ, M
                 }
             }
         }
-        for (u, t) in updated.iter_mut().zip(&updated_label_track) {
-            u.label = tracks[*t].label;
+        for ((u, best), origin) in updated.iter_mut().zip(&largest_share).zip(origins) {
+            match origin {
+                Some((t, w)) => {
+                    u.label = tracks[t].label;
+                    u.association_weight = w;
+                }
+                None => {
+                    // No candidate left for it: a shadow of its largest share's track.
+                    u.label = self.next_label;
+                    self.next_label += 1;
+                    u.shadowed_by = Some(tracks[*best].label);
+                }
+            }
         }
         tracks.extend(updated);
         self.previous = associations;
@@ -633,5 +665,8 @@ impl<const NX: usize> crate::labels::Labelled for GmBernoulli<NX> {
     fn relabel(&mut self, label: u64, from: u64) {
         self.shadowed_by = Some(from);
         self.label = label;
+    }
+    fn shadow_of(&self) -> Option<u64> {
+        self.shadowed_by
     }
 }

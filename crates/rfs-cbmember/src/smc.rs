@@ -9,7 +9,9 @@
 //! over the union of all particles, weights `∝ r/(1 − r) w ψ_z(x)`. Every Bernoulli is then
 //! resampled (systematic) to `J = clamp(r J_max, J_min, J_max)` particles (toolbox 1000/300),
 //! and the estimate is the particle mean. Labels and their resolution are as in the
-//! Gaussian-mixture filter. All randomness comes from one ChaCha8 stream seeded by
+//! Gaussian-mixture filter; an updated Bernoulli's origin candidates are the predicted
+//! Bernoullis in whose `χ²(origin_gate_probability)` gate its measurement falls, the gate of the
+//! particles' predicted measurements (weighted mean, their spread plus `R`). All randomness comes from one ChaCha8 stream seeded by
 //! [`SmcConfig::seed`]: the same input and seed give the same output.
 
 use nalgebra::{SMatrix, SVector};
@@ -20,7 +22,7 @@ use slam_core::{MultiTargetFilter, Timestamp};
 
 use crate::cardinality::{Extraction, cardinality_distribution, extract};
 use crate::error::CbmemberError;
-use crate::gaussian::{psd_sqrt, standard_normal};
+use crate::gaussian::{chi2_quantile, psd_sqrt, standard_normal};
 use crate::model::{
     AssociatedMeasurement, BirthModel, ClutterIntensity, DetectionProbability, MeasurementModel,
     ModelSet, MotionModel, SurvivalProbability,
@@ -45,6 +47,10 @@ pub struct SmcConfig {
     pub extraction: Extraction,
     /// Report one Bernoulli per origin label (as `GmConfig::one_per_origin`, default true).
     pub one_per_origin: bool,
+    /// The gate of the label assignment (module docs, `labels`): a predicted Bernoulli may be
+    /// the origin of the Bernoulli updated by `z` only if `z` falls in its
+    /// `χ²_{n_z}(probability)` gate (default 0.999, as `GmConfig::gate_probability`).
+    pub origin_gate_probability: f64,
     /// Seed of the filter's random stream.
     pub seed: u64,
 }
@@ -60,6 +66,7 @@ impl Default for SmcConfig {
             min_particles: 300,
             extraction: Extraction::MapCardinality,
             one_per_origin: true,
+            origin_gate_probability: 0.999,
             seed: 0,
         }
     }
@@ -151,6 +158,13 @@ impl<const NX: usize, const NZ: usize, M: ModelSet<NX, NZ>> SmcCbmember<NX, NZ, 
         }
         if config.max_tracks == 0 {
             return Err(bad("max_tracks", "0".into(), "at least 1"));
+        }
+        if !(config.origin_gate_probability > 0.0 && config.origin_gate_probability < 1.0) {
+            return Err(bad(
+                "origin_gate_probability",
+                config.origin_gate_probability.to_string(),
+                "in (0, 1)",
+            ));
         }
         Ok(Self {
             models,
@@ -280,7 +294,22 @@ impl<const NX: usize, const NZ: usize, M: ModelSet<NX, NZ>> SmcCbmember<NX, NZ, 
         let w_den: Vec<f64> = r.iter().zip(&rho).map(|(r, p)| r / (1.0 - r * p)).collect();
         let w_num: Vec<f64> =
             r.iter().zip(&rho).map(|(r, p)| r * (1.0 - r) / (1.0 - r * p).powi(2)).collect();
+        // Each track's gate: its particles' predicted measurement, mean and spread plus R.
+        let gate = chi2_quantile(self.config.origin_gate_probability, NZ);
+        let mut gates: Vec<Option<(SVector<f64, NZ>, SMatrix<f64, NZ, NZ>)>> = Vec::new();
+        for (i, t) in self.tracks.iter().enumerate() {
+            let mean = meas.mean(&z_hat[i], &t.weights);
+            let mut s = r_cov;
+            for (zj, w) in z_hat[i].iter().zip(&t.weights) {
+                let d = meas.innovation(zj, &mean);
+                s += d * d.transpose() * *w;
+            }
+            gates.push(nalgebra::Cholesky::new(s).map(|c| (mean, c.inverse())));
+        }
         let mut new_tracks = Vec::new();
+        let mut candidates: Vec<Vec<(usize, f64)>> = Vec::new();
+        let mut clutter: Vec<f64> = Vec::new();
+        let mut fallback: Vec<usize> = Vec::new();
         let mut associations = Vec::with_capacity(measurements.len());
         let mut psi: Vec<Vec<f64>> =
             self.tracks.iter().map(|t| vec![0.0; t.particles.len()]).collect();
@@ -291,6 +320,7 @@ impl<const NX: usize, const NZ: usize, M: ModelSet<NX, NZ>> SmcCbmember<NX, NZ, 
             }
             let (mut num, mut den) = (0.0, 0.0);
             let mut share = vec![0.0; self.tracks.len()];
+            let mut origin = vec![0.0; self.tracks.len()];
             for (i, t) in self.tracks.iter().enumerate() {
                 let mut s = 0.0;
                 for j in 0..t.particles.len() {
@@ -302,6 +332,7 @@ impl<const NX: usize, const NZ: usize, M: ModelSet<NX, NZ>> SmcCbmember<NX, NZ, 
                 }
                 num += w_num[i] * s;
                 den += w_den[i] * s;
+                origin[i] = w_den[i] * s;
                 share[i] = w_density[i] * s;
             }
             let r_u = if kappa + den > 0.0 { num / (kappa + den) } else { 0.0 };
@@ -328,14 +359,43 @@ impl<const NX: usize, const NZ: usize, M: ModelSet<NX, NZ>> SmcCbmember<NX, NZ, 
             }
             let picks = systematic(&flat_w, n, &mut self.rng);
             let best = (0..share.len()).fold(0, |b, i| if share[i] > share[b] { i } else { b });
+            fallback.push(best);
+            clutter.push(kappa);
+            candidates.push(
+                (0..origin.len())
+                    .filter(|&i| origin[i] > 0.0 && origin[i].is_finite())
+                    .filter(|&i| {
+                        gates[i].as_ref().is_some_and(|(m, s_inv)| {
+                            let nu = meas.innovation(z, m);
+                            (nu.transpose() * s_inv * nu)[0] <= gate
+                        })
+                    })
+                    .map(|i| (i, origin[i]))
+                    .collect(),
+            );
             new_tracks.push(SmcBernoulli {
-                label: self.tracks[best].label,
+                label: 0,
                 existence: r_u,
                 particles: picks.into_iter().map(|k| flat_x[k]).collect(),
                 weights: vec![1.0 / n as f64; n],
                 shadowed_by: None,
-                association_weight: share[best],
+                association_weight: 0.0,
             });
+        }
+        let objects = crate::labels::objects(&self.tracks);
+        let origins = crate::labels::assign_origins(&candidates, &clutter, &objects);
+        for ((u, origin), best) in new_tracks.iter_mut().zip(origins).zip(fallback) {
+            match origin {
+                Some((t, w)) => {
+                    u.label = self.tracks[t].label;
+                    u.association_weight = w;
+                }
+                None => {
+                    u.label = self.next_label;
+                    self.next_label += 1;
+                    u.shadowed_by = Some(self.tracks[best].label);
+                }
+            }
         }
         let mut tracks = std::mem::take(&mut self.tracks);
         for (i, t) in tracks.iter_mut().enumerate() {
@@ -436,5 +496,8 @@ impl<const NX: usize> crate::labels::Labelled for SmcBernoulli<NX> {
     fn relabel(&mut self, label: u64, from: u64) {
         self.shadowed_by = Some(from);
         self.label = label;
+    }
+    fn shadow_of(&self) -> Option<u64> {
+        self.shadowed_by
     }
 }

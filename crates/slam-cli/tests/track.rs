@@ -47,12 +47,12 @@ fn track(path: &Path) -> (f64, f64) {
 }
 
 /// Measured ratios of our mean OSPA to GM-PHD's (`slam track`'s configuration: the toolbox's
-/// defaults with `pool_legacy`): 0.881 on seed 0 (13.05 m against 14.82 m, mean |N̂ − N| 0.27),
-/// 0.83-0.92 on seeds 1-4 at λ = 10, 0.73-0.87 at λ = 30, 0.827 on average over the nine
-/// fixtures (the published filter without pooling: 0.934, 0.92-0.99, 0.80-0.90, 0.907). The
-/// issue's target is 0.8 on seed 0 and is not reached; this test guards what is: 0.95 on every
-/// fixture, 0.89 on seed 0 and 0.84 on average.
-const RATIO_BOUND: f64 = 0.95;
+/// defaults with `pool_legacy`): 0.782 on seed 0 (11.588 m against 14.820 m, mean |N̂ − N|
+/// 0.15), 0.747-0.904 on seeds 1-4 at λ = 10, 0.660-0.801 at λ = 30, 0.777 on average over the
+/// nine fixtures (the published filter without pooling: 0.848, 0.882-0.922, 0.742-0.865,
+/// 0.852). The target is 0.8 on seed 0 (the first test); this one guards the rest:
+/// 0.92 on every fixture and 0.79 on average.
+const RATIO_BOUND: f64 = 0.92;
 
 #[test]
 fn beats_stone_soup_gmphd_on_the_shared_scenario() {
@@ -62,8 +62,8 @@ fn beats_stone_soup_gmphd_on_the_shared_scenario() {
     };
     let (ospa, card) = track(&root.join("tracking/vo2009_seed0.json"));
     eprintln!("vo2009_seed0: mean OSPA {ospa:.3} m (GM-PHD 14.820), mean |N̂ − N| {card:.3}");
-    assert!(ospa <= 0.89 * 14.820_382_363_010_065, "{ospa}");
-    assert!(card < 0.35, "{card}");
+    assert!(ospa <= 0.8 * 14.820_382_363_010_065, "{ospa}");
+    assert!(card < 0.2, "{card}");
 }
 
 #[test]
@@ -82,11 +82,11 @@ fn beats_stone_soup_gmphd_on_every_fixture() {
             ospa / gmphd
         );
         assert!(ospa <= RATIO_BOUND * gmphd, "{name}: {ospa} against {gmphd}");
-        assert!(card < 0.4, "{name}: cardinality error {card}");
+        assert!(card < 0.3, "{name}: cardinality error {card}");
         ratios.push(ospa / gmphd);
     }
     let mean = ratios.iter().sum::<f64>() / ratios.len() as f64;
-    assert!(mean <= 0.84, "mean ratio {mean}");
+    assert!(mean <= 0.79, "mean ratio {mean}");
 }
 
 #[test]

@@ -49,8 +49,8 @@ fn extended_and_unscented_updates_track_the_nonlinear_example() {
     }
 }
 
-/// Measured: EKF 25.42 / 24.16 m and UKF 25.21 / 24.07 m on seeds 0 / 1, cardinality error
-/// 0.32-0.33 (a 2° bearing error is 35 m at 1 km, so the localisation floor is far above the
+/// Measured: EKF 25.13 / 23.40 m and UKF 25.07 / 23.47 m on seeds 0 / 1, cardinality error
+/// 0.23-0.30 (a 2° bearing error is 35 m at 1 km, so the localisation floor is far above the
 /// linear example's).
 const BOUND_OSPA: f64 = 30.0;
 const BOUND_CARD: f64 = 0.5;
