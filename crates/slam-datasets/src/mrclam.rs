@@ -37,8 +37,8 @@ use slam_core::{LieGroup, Se2, Se3, SensorEvent, StampedPose, TimeDelta, Timesta
 
 use crate::error::{DatasetError, malformed};
 use crate::frames::{DeadReckoning, Frames, range_bearing};
-use crate::rows::{Order, Separator, TimedRows};
-use crate::source::{Lines, open_text, read_text};
+use crate::rows::TimedRows;
+use crate::source::{open_text, read_text};
 use crate::stream::{EventStream, Merged, sort_events};
 use crate::text::{data_lines, fields, number};
 
@@ -171,21 +171,6 @@ impl Slots {
     }
 }
 
-fn rows_from<R: BufRead, const M: usize>(
-    reader: R,
-    file: String,
-    names: [&'static str; M],
-    format: &'static str,
-) -> TimedRows<R, M> {
-    TimedRows::new(
-        Lines::new(reader, file),
-        names,
-        format,
-        Separator::Whitespace,
-        Order::NonDecreasing,
-    )
-}
-
 /// Streams `RobotN_Odometry.dat` rows from a reader.
 pub fn mrclam_odometry_from<R: BufRead + Send>(
     reader: R,
@@ -194,7 +179,7 @@ pub fn mrclam_odometry_from<R: BufRead + Send>(
 ) -> impl Iterator<Item = Result<MrClamOdometry, DatasetError>> + Send {
     let file = file.into();
     let mut slots = Slots::new(file.clone(), period);
-    rows_from(reader, file, ["v", "omega"], "t v omega").map(move |r| {
+    TimedRows::whitespace(reader, file, ["v", "omega"], "t v omega").map(move |r| {
         let (line, t_printed, [v_m_s, omega_rad_s]) = r?;
         let t = slots.slot(line, t_printed)?;
         Ok(MrClamOdometry { line, t_printed, t, v_m_s, omega_rad_s })
@@ -209,7 +194,7 @@ pub fn mrclam_groundtruth_from<R: BufRead + Send>(
 ) -> impl Iterator<Item = Result<MrClamPose, DatasetError>> + Send {
     let file = file.into();
     let mut slots = Slots::new(file.clone(), period);
-    rows_from(reader, file, ["x", "y", "theta"], "t x y theta").map(move |r| {
+    TimedRows::whitespace(reader, file, ["x", "y", "theta"], "t x y theta").map(move |r| {
         let (line, t_printed, [x, y, theta]) = r?;
         let t = slots.slot(line, t_printed)?;
         Ok(MrClamPose { line, t_printed, t, pose: Se2::new(x, y, theta) })
@@ -223,16 +208,15 @@ pub fn mrclam_measurements_from<R: BufRead + Send>(
 ) -> impl Iterator<Item = Result<MrClamMeasurement, DatasetError>> + Send {
     let file = file.into();
     let name = file.clone();
-    rows_from(reader, file, ["barcode", "range", "bearing"], "t barcode range bearing").map(
-        move |r| {
+    TimedRows::whitespace(reader, file, ["barcode", "range", "bearing"], "t barcode range bearing")
+        .map(move |r| {
             let (line, t, [barcode, range_m, bearing_rad]) = r?;
             let barcode = integer(&name, line, "barcode", barcode)?;
             if range_m < 0.0 {
                 return Err(malformed(&name, line, format!("negative range {range_m}"), ""));
             }
             Ok(MrClamMeasurement { line, t, barcode, range_m, bearing_rad })
-        },
-    )
+        })
 }
 
 /// The files of robot `n` in folder `dir`.

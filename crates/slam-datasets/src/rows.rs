@@ -54,6 +54,23 @@ impl<R: BufRead, const M: usize> TimedRows<R, M> {
         Self { lines, names, format, separator, order, header: None, prev: None, seen_data: false }
     }
 
+    /// Whitespace-separated rows with non-decreasing times read from `reader` (`file` names it
+    /// in errors): the layout of the Victoria Park and MR.CLAM files.
+    pub(crate) fn whitespace(
+        reader: R,
+        file: String,
+        names: [&'static str; M],
+        format: &'static str,
+    ) -> Self {
+        Self::new(
+            Lines::new(reader, file),
+            names,
+            format,
+            Separator::Whitespace,
+            Order::NonDecreasing,
+        )
+    }
+
     /// Accepts (and skips) a first data line equal, ignoring case, to `header`.
     pub(crate) fn with_header(mut self, header: &'static [&'static str]) -> Self {
         self.header = Some(header);

@@ -46,8 +46,8 @@ use slam_core::{PositionFix, Se3, SensorEvent, Timestamp};
 
 use crate::error::{DatasetError, malformed};
 use crate::frames::{DeadReckoning, Frames, range_bearing};
-use crate::rows::{Order, Separator, TimedRows};
-use crate::source::{Lines, open_text};
+use crate::rows::TimedRows;
+use crate::source::open_text;
 use crate::stream::{EventStream, Merged, sort_events};
 
 /// The car's geometry (the values RFS-SLAM uses; see the shared README).
@@ -178,27 +178,12 @@ pub struct VpSensorEntry {
     pub index: usize,
 }
 
-fn rows_from<R: BufRead, const M: usize>(
-    reader: R,
-    file: String,
-    names: [&'static str; M],
-    format: &'static str,
-) -> TimedRows<R, M> {
-    TimedRows::new(
-        Lines::new(reader, file),
-        names,
-        format,
-        Separator::Whitespace,
-        Order::NonDecreasing,
-    )
-}
-
 /// Streams `inputs.dat` rows from a reader (`file` names it in errors).
 pub fn vp_inputs_from<R: BufRead + Send>(
     reader: R,
     file: impl Into<String>,
 ) -> impl Iterator<Item = Result<VpInput, DatasetError>> + Send {
-    rows_from(reader, file.into(), ["v", "steer"], "t v steer").map(|r| {
+    TimedRows::whitespace(reader, file.into(), ["v", "steer"], "t v steer").map(|r| {
         r.map(|(line, t, [speed_m_s, steer_rad])| VpInput { line, t, speed_m_s, steer_rad })
     })
 }
@@ -210,20 +195,24 @@ pub fn vp_trees_from<R: BufRead + Send>(
 ) -> impl Iterator<Item = Result<VpTree, DatasetError>> + Send {
     let file = file.into();
     let name = file.clone();
-    rows_from(reader, file, ["range", "bearing", "diameter"], "t range bearing diameter").map(
-        move |r| {
-            let (line, t, [range_m, bearing_rad, diameter_m]) = r?;
-            if range_m < 0.0 || diameter_m < 0.0 {
-                return Err(malformed(
-                    &name,
-                    line,
-                    format!("a negative range ({range_m}) or diameter ({diameter_m})"),
-                    "",
-                ));
-            }
-            Ok(VpTree { line, t, range_m, bearing_rad, diameter_m })
-        },
+    TimedRows::whitespace(
+        reader,
+        file,
+        ["range", "bearing", "diameter"],
+        "t range bearing diameter",
     )
+    .map(move |r| {
+        let (line, t, [range_m, bearing_rad, diameter_m]) = r?;
+        if range_m < 0.0 || diameter_m < 0.0 {
+            return Err(malformed(
+                &name,
+                line,
+                format!("a negative range ({range_m}) or diameter ({diameter_m})"),
+                "",
+            ));
+        }
+        Ok(VpTree { line, t, range_m, bearing_rad, diameter_m })
+    })
 }
 
 /// Streams `gps.dat` rows from a reader.
@@ -231,7 +220,7 @@ pub fn vp_gps_from<R: BufRead + Send>(
     reader: R,
     file: impl Into<String>,
 ) -> impl Iterator<Item = Result<VpGps, DatasetError>> + Send {
-    rows_from(reader, file.into(), ["x", "y"], "t x y")
+    TimedRows::whitespace(reader, file.into(), ["x", "y"], "t x y")
         .map(|r| r.map(|(line, t, [x_m, y_m])| VpGps { line, t, x_m, y_m }))
 }
 
@@ -242,7 +231,7 @@ pub fn vp_sensors_from<R: BufRead + Send>(
 ) -> impl Iterator<Item = Result<VpSensorEntry, DatasetError>> + Send {
     let file = file.into();
     let name = file.clone();
-    rows_from(reader, file, ["sensor", "index"], "t sensor index").map(move |r| {
+    TimedRows::whitespace(reader, file, ["sensor", "index"], "t sensor index").map(move |r| {
         let (line, t, [sensor, index]) = r?;
         let sensor = match sensor {
             1.0 => VpSensor::Gps,
