@@ -209,7 +209,9 @@ struct Normals {
 /// the eigenbasis of `S H S` and leaves out the eigen-directions whose eigenvalue is below
 /// `degeneracy_eigen_ratio` times the largest (Zhang et al. 2016's solution remapping): along a
 /// corridor's axis the pose keeps its guess instead of sliding. At the end, with the final
-/// associations, the information is `Ω = JᵀWJ / σ²` with `σ² = max(Σ wᵢrᵢ² / Σ wᵢ, σ_min²)`.
+/// associations, the information is `Ω = JᵀWJ / σ²` with `σ² = max(Σ wᵢrᵢ² / Σ wᵢ, σ_min²)`,
+/// with the degenerate eigen-directions (the same test, on the final `JᵀWJ`) taken out: the
+/// pose did not use them, so the registration carries no information along them.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PointToLineIcp {
     config: IcpConfig,
@@ -273,6 +275,41 @@ impl PointToLineIcp {
         max_distance_m: f64,
         kernel_scale_m: f64,
     ) -> Result<IcpOutcome, LidarError> {
+        self.align_with_prior(source, target, guess, max_distance_m, kernel_scale_m, None)
+    }
+
+    /// [`PointToLineIcp::align`] with a Gaussian prior on the pose centred at `guess`, of
+    /// standard deviations `prior_sigmas = [x (m), y (m), θ (rad)]` on `log(guess⁻¹ T)`: each
+    /// step then minimises `½ Σ wᵢrᵢ² / σ² + ½ eᵀ Λ e` (`σ²` the weighted residual variance of
+    /// the step's associations, floored as for the information), the maximum a posteriori pose
+    /// of the scan and the motion guess. Where the scan constrains the pose well the prior is
+    /// negligible; along a direction it constrains only weakly (a corridor with a few far
+    /// returns along its axis) the pose is the information-weighted blend of the two instead
+    /// of whatever the weak constraint says. The returned information is the scan's alone.
+    pub fn align_with_prior(
+        &self,
+        source: &[Point2<f64>],
+        target: &LineMap,
+        guess: &Se2,
+        max_distance_m: f64,
+        kernel_scale_m: f64,
+        prior_sigmas: Option<[f64; 3]>,
+    ) -> Result<IcpOutcome, LidarError> {
+        let prior = match prior_sigmas {
+            Some(sig) if sig.iter().all(|v| v.is_finite() && *v > 0.0) => Some(
+                Matrix3::from_diagonal(&Vector3::from_iterator(sig.iter().map(|v| 1.0 / (v * v)))),
+            ),
+            Some(_) => {
+                return Err(LidarError::Config {
+                    field: "prior_sigmas",
+                    value: f64::NAN,
+                    reason: "positive and finite",
+                });
+            }
+            None => None,
+        };
+        let guess_inv = guess.inverse();
+        let floor2 = self.config.min_residual_sigma_m * self.config.min_residual_sigma_m;
         check_finite("source scan", source)?;
         let guess_ok = guess.to_xytheta().iter().all(|v| v.is_finite());
         if !guess_ok {
@@ -320,8 +357,16 @@ impl PointToLineIcp {
                     max_distance_m,
                 });
             }
-            let hs = Matrix3::from_diagonal(&s) * acc.h * Matrix3::from_diagonal(&s);
-            let gs = acc.g.component_mul(&s);
+            let (mut h, mut g) = (acc.h, acc.g);
+            if let Some(lambda) = &prior {
+                // in the units of the data term: Λ σ², with σ² this step's residual variance
+                let sigma2 = (acc.sum_wr2 / acc.sum_w.max(f64::MIN_POSITIVE)).max(floor2);
+                let e = guess_inv.compose(&pose).log();
+                h += lambda * sigma2;
+                g += lambda * (e * sigma2);
+            }
+            let hs = Matrix3::from_diagonal(&s) * h * Matrix3::from_diagonal(&s);
+            let gs = g.component_mul(&s);
             let eig = SymmetricEigen::new(hs);
             let l_max = eig.eigenvalues.max();
             if l_max.is_nan() || l_max <= 0.0 || !l_max.is_finite() {
@@ -360,7 +405,25 @@ impl PointToLineIcp {
         }
         let sigma2 = (acc.sum_wr2 / acc.sum_w.max(f64::MIN_POSITIVE))
             .max(self.config.min_residual_sigma_m * self.config.min_residual_sigma_m);
-        let info = acc.h / sigma2;
+        // Along a degenerate direction the pose is the guess, not the registration's: the
+        // information keeps only the directions the steps solved for (in the scaled basis,
+        // `S⁻¹ (Σ λₖ vₖ vₖᵀ) S⁻¹` over the eigen-directions that passed the test), so that a
+        // graph built on it takes that direction from the motion model instead of from a
+        // constraint the estimate never used.
+        let hs = Matrix3::from_diagonal(&s) * acc.h * Matrix3::from_diagonal(&s);
+        let eig = SymmetricEigen::new(hs);
+        let l_max = eig.eigenvalues.max();
+        let mut kept = Matrix3::zeros();
+        for k in 0..3 {
+            let v = eig.eigenvectors.column(k).into_owned();
+            let l = eig.eigenvalues[k];
+            if l >= self.config.degeneracy_eigen_ratio * l_max && l > 0.0 {
+                kept += v * v.transpose() * l;
+            }
+        }
+        let s_inv = Matrix3::from_diagonal(&s.map(|v| 1.0 / v));
+        let kept = s_inv * kept * s_inv;
+        let info = (kept + kept.transpose()) * (0.5 / sigma2);
         Ok(IcpOutcome {
             registration: Registration {
                 target_from_source: pose,

@@ -165,3 +165,34 @@ fn the_same_input_gives_the_same_bits() {
     let b = icp().register(&source, &target, &Se2::identity()).unwrap();
     assert_eq!(a, b);
 }
+
+#[test]
+fn a_corridor_registration_carries_no_information_along_its_axis_and_a_prior_holds_the_guess() {
+    let world = common::corridor();
+    let a = Se2::new(0.0, 0.0, 0.0);
+    let b = Se2::new(0.5, 0.2, 0.05);
+    let target = world.scan(&a, 1080, TAU, 30.0);
+    let source = world.scan(&b, 1080, TAU, 30.0);
+    let guess = Se2::new(0.1, 0.0, 0.0);
+    let map = LineMap::new(&target, &IcpConfig::default()).unwrap();
+    let out = icp().align(&source, &map, &guess, 1.0, 0.1).unwrap();
+    assert_eq!(out.degenerate_directions.len(), 1);
+    // the pose kept the guess along the axis: the information says nothing there
+    let d = out.degenerate_directions[0];
+    let info = nalgebra::Matrix3::from_iterator(out.registration.information.iter().copied());
+    let along = d.transpose() * info * d;
+    let max = info.symmetric_eigen().eigenvalues.max();
+    assert!(along[(0, 0)].abs() < 1e-9 * max, "{} of {max}", along[(0, 0)]);
+    // with a prior on the guess the same registration keeps it as well, and recovers the rest
+    let truth = a.inverse().compose(&b);
+    let with =
+        icp().align_with_prior(&source, &map, &guess, 1.0, 0.1, Some([0.05, 0.05, 0.05])).unwrap();
+    let est = with.registration.target_from_source;
+    assert!((est.translation().x - guess.translation().x).abs() < 0.05, "{est:?}");
+    assert!((est.translation().y - truth.translation().y).abs() < 0.02, "{est:?}");
+    assert!((est.angle_rad() - truth.angle_rad()).abs() < 2e-3, "{est:?}");
+    // a non-positive prior is an error, not a panic
+    assert!(
+        icp().align_with_prior(&source, &map, &guess, 1.0, 0.1, Some([0.0, 1.0, 1.0])).is_err()
+    );
+}

@@ -413,22 +413,22 @@ where
                 (Some(last), Some(last_odom)) => {
                     let measured = last_odom.between(&pose);
                     let fallback = self.fallback_information();
-                    let info =
-                        update.registration.as_ref().map(|r| r.information.clone()).filter(|m| {
-                            m.shape() == (3, 3)
-                                && slam_core::NoiseModel::from_information(m.clone()).is_ok()
-                        });
+                    // The step is known at least as well as the motion model knows it
+                    // (`odometry_sigmas`) in every direction, also those a corridor leaves the
+                    // registration blind to (its information is zero there: the pose kept the
+                    // motion guess); then the floor on its covariance.
+                    let scale = self.config.graph.odometry_information_scale;
+                    let info = update
+                        .registration
+                        .as_ref()
+                        .filter(|r| {
+                            r.information.shape() == (3, 3)
+                                && r.information.iter().all(|v| v.is_finite())
+                        })
+                        .map(|r| &r.information * scale + &fallback)
+                        .filter(|m| slam_core::NoiseModel::from_information(m.clone()).is_ok());
                     let (info, scale) = match info {
-                        // The step is known at least as well as the motion model knows it
-                        // (`odometry_sigmas`) in every direction, also those a corridor leaves
-                        // the registration blind to; then the floor on its covariance.
-                        Some(m) => (
-                            with_floor(
-                                &(m * self.config.graph.odometry_information_scale + &fallback),
-                                &self.config.graph.odometry_sigma_floor,
-                            ),
-                            1.0,
-                        ),
+                        Some(m) => (with_floor(&m, &self.config.graph.odometry_sigma_floor), 1.0),
                         None => (fallback, 1.0),
                     };
                     self.graph.add_odometry_edge(last.id, measured, &info, scale)?;
