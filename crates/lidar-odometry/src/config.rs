@@ -171,6 +171,31 @@ pub struct OdometryConfig {
     /// A registration whose inliers are fewer than this fraction of the scan's line-like
     /// points is not trusted: the motion guess is used instead. Default 0.25.
     pub min_inlier_ratio: f64,
+    /// Heading search before ICP: the prediction's heading is replaced by the best of a
+    /// correlative search ([`crate::correlative_match`]) of the scan against the local map's
+    /// likelihood grid over `±heading_search_rad` (and `±heading_search_linear_m` in x and y,
+    /// whose best translation is not kept: along a corridor it would be noise, and ICP
+    /// solves the translation it can see). Wheel odometry turning in place is off by several
+    /// degrees (ACES: 5° in 0.4 s), which at 10 m is farther than ICP's correspondence
+    /// distance, and ICP then settles on a wrong heading. 0 switches the search off.
+    /// Default 0.2 (11.5°).
+    pub heading_search_rad: f64,
+    /// The heading search's step (rad). Default 0.01.
+    pub heading_search_step_rad: f64,
+    /// The heading search's translation half-width (m). Default 0.2.
+    pub heading_search_linear_m: f64,
+    /// Cell side of the local map's likelihood grid (m). Default 0.1 (0.05 costs Intel a quarter
+    /// of its speed for no gain in accuracy).
+    pub heading_search_resolution_m: f64,
+    /// The likelihood grid's Gaussian σ (m). Default 0.1 (1° beams are 9 cm apart at 5 m).
+    pub heading_search_sigma_m: f64,
+    /// Standard deviations `[x (m), y (m), θ (rad)]` of the wheel-odometry motion guess over
+    /// one scan, as a prior of the registration ([`crate::PointToLineIcp::align_with_prior`]):
+    /// along a direction the scan constrains only weakly (a corridor's axis) the pose is the
+    /// blend of the scan and the guess instead of the weak constraint alone. Only with a
+    /// motion guess (not the constant-velocity prediction); all zero switches it off.
+    /// Default `[0.05, 0.05, 0.05]`.
+    pub guess_prior_sigmas: [f64; 3],
     /// The ICP used against the local map.
     pub icp: IcpConfig,
 }
@@ -192,6 +217,12 @@ impl Default for OdometryConfig {
             min_sigma_m: 0.05,
             max_sigma_m: 1.0,
             min_inlier_ratio: 0.25,
+            heading_search_rad: 0.2,
+            heading_search_step_rad: 0.01,
+            heading_search_linear_m: 0.2,
+            heading_search_resolution_m: 0.1,
+            heading_search_sigma_m: 0.1,
+            guess_prior_sigmas: [0.05, 0.05, 0.05],
             icp: IcpConfig::default(),
         }
     }
@@ -269,6 +300,46 @@ impl OdometryConfig {
             (0.0..=1.0).contains(&self.min_inlier_ratio),
             "in [0, 1]",
         )?;
+        check(
+            "odometry.heading_search_rad",
+            self.heading_search_rad,
+            (0.0..=std::f64::consts::PI).contains(&self.heading_search_rad),
+            "in [0, π]",
+        )?;
+        check(
+            "odometry.heading_search_step_rad",
+            self.heading_search_step_rad,
+            self.heading_search_step_rad > 0.0,
+            "positive",
+        )?;
+        check(
+            "odometry.heading_search_linear_m",
+            self.heading_search_linear_m,
+            self.heading_search_linear_m >= 0.0,
+            "non-negative",
+        )?;
+        check(
+            "odometry.heading_search_resolution_m",
+            self.heading_search_resolution_m,
+            self.heading_search_resolution_m > 0.0,
+            "positive",
+        )?;
+        check(
+            "odometry.heading_search_sigma_m",
+            self.heading_search_sigma_m,
+            self.heading_search_sigma_m > 0.0,
+            "positive",
+        )?;
+        let g = self.guess_prior_sigmas;
+        let off = g.iter().all(|v| *v == 0.0);
+        for v in g {
+            check(
+                "odometry.guess_prior_sigmas",
+                v,
+                off || v > 0.0,
+                "all positive, or all zero (off)",
+            )?;
+        }
         self.icp.validate()
     }
 }
@@ -322,6 +393,16 @@ pub struct LoopClosureConfig {
     /// its outer walls 0.68; on ACES 0.75 verifies 49 closures and leaves 0.54 m of relations
     /// error, 0.7 verifies 195 and gives 0.038 m, with Intel unchanged at 0.0132 m).
     pub min_score: f64,
+    /// Ambiguity test: the runner-up of the correlative search is its best pose whose
+    /// translation is more than this from the best's (m). Default 0.5 (a peak of the
+    /// likelihood grid is about `2 likelihood_sigma_m` wide, so farther is another peak).
+    pub ambiguity_separation_m: f64,
+    /// A match whose runner-up scores more than this fraction of the best score is ambiguous
+    /// (a corridor's repeated doors, two look-alike rooms) and rejected, however well it scores;
+    /// 1 switches the test off. Default 0.9 (on ACES, 0.95 still let through corridor closures
+    /// a door spacing off, which the final graph leaves 0.9 m from their measurement; 0.9
+    /// leaves none farther than 0.06 m).
+    pub max_runner_up_ratio: f64,
     /// Correspondence distance of the ICP refinement (m). Default 0.3.
     pub refine_max_distance_m: f64,
     /// Robust-kernel scale of the ICP refinement (m). Default 0.05.
@@ -360,6 +441,8 @@ impl Default for LoopClosureConfig {
             query_voxel_m: 0.05,
             match_range_m: 20.0,
             min_score: 0.7,
+            ambiguity_separation_m: 0.5,
+            max_runner_up_ratio: 0.9,
             refine_max_distance_m: 0.3,
             refine_kernel_m: 0.05,
             min_inlier_ratio: 0.8,
@@ -445,6 +528,18 @@ impl LoopClosureConfig {
             self.min_score,
             (0.0..=1.0).contains(&self.min_score),
             "in [0, 1]",
+        )?;
+        check(
+            "loop_closure.ambiguity_separation_m",
+            self.ambiguity_separation_m,
+            self.ambiguity_separation_m > 0.0,
+            "positive",
+        )?;
+        check(
+            "loop_closure.max_runner_up_ratio",
+            self.max_runner_up_ratio,
+            self.max_runner_up_ratio > 0.0 && self.max_runner_up_ratio <= 1.0,
+            "in (0, 1]",
         )?;
         check(
             "loop_closure.refine_max_distance_m",

@@ -24,6 +24,9 @@ pub struct LikelihoodGrid {
     width: usize,
     height: usize,
     cells: Vec<f32>,
+    /// The max-pooled grid of the last block size asked for (computed once per grid, so that
+    /// a grid searched by many scans pools once).
+    pooled: std::sync::OnceLock<(usize, Vec<f32>)>,
 }
 
 impl LikelihoodGrid {
@@ -62,7 +65,7 @@ impl LikelihoodGrid {
                 }
             }
         }
-        Self { origin, resolution_m, width, height, cells }
+        Self { origin, resolution_m, width, height, cells, pooled: std::sync::OnceLock::new() }
     }
     /// Cell side (m).
     pub fn resolution_m(&self) -> f64 {
@@ -145,6 +148,22 @@ pub fn correlative_match(
     prior: &Se2,
     window: &SearchWindow,
 ) -> Option<CorrelativeMatch> {
+    correlative_match_with_runner_up(grid, points, prior, window, None).map(|(best, _)| best)
+}
+
+/// [`correlative_match`], and with `separation_m` also the runner-up: the best pose of the
+/// window whose translation is more than `separation_m` from the best one's (any heading), by
+/// the same branch and bound (so it is the exhaustive search's maximum over that part of the
+/// window; `None` when the window has no such pose). A runner-up that scores nearly as well as
+/// the best is a second explanation of the scan (a corridor's repeated doors, two look-alike
+/// rooms): the match is ambiguous.
+pub fn correlative_match_with_runner_up(
+    grid: &LikelihoodGrid,
+    points: &[Point2<f64>],
+    prior: &Se2,
+    window: &SearchWindow,
+    separation_m: Option<f64>,
+) -> Option<(CorrelativeMatch, Option<CorrelativeMatch>)> {
     if points.is_empty() {
         return None;
     }
@@ -152,7 +171,15 @@ pub fn correlative_match(
     let f = window.coarse_factor.max(1) as i64;
     let w = (window.linear_m / res).ceil() as i64;
     let k_max = (window.angular_rad / window.angular_step_rad).floor() as i64;
-    let pooled = grid.max_pooled(f as usize);
+    let owned;
+    let pooled: &[f32] = match grid.pooled.get_or_init(|| (f as usize, grid.max_pooled(f as usize)))
+    {
+        (pf, p) if *pf == f as usize => p,
+        _ => {
+            owned = grid.max_pooled(f as usize);
+            &owned
+        }
+    };
     let n = points.len() as f64;
     let t0 = prior.translation();
     // integer cells of the rotated scan, per heading
@@ -182,7 +209,7 @@ pub fn correlative_match(
             while dx <= w {
                 let s: f64 = cells
                     .iter()
-                    .map(|&(x, y)| f64::from(grid.cell(&pooled, x + dx, y + dy)))
+                    .map(|&(x, y)| f64::from(grid.cell(pooled, x + dx, y + dy)))
                     .sum::<f64>()
                     / n;
                 blocks.push((s, hi, dx, dy));
@@ -194,32 +221,45 @@ pub fn correlative_match(
     blocks.sort_by(|a, b| {
         b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)).then(a.3.cmp(&b.3))
     });
-    let mut best: Option<(f64, usize, i64, i64)> = None;
-    for &(bound, hi, bx, by) in &blocks {
-        if best.is_some_and(|b| bound <= b.0) {
-            break;
-        }
-        let cells = &headings[hi].1;
-        for dy in by..(by + f).min(w + 1) {
-            for dx in bx..(bx + f).min(w + 1) {
-                let s: f64 = cells
-                    .iter()
-                    .map(|&(x, y)| f64::from(grid.cell(&grid.cells, x + dx, y + dy)))
-                    .sum::<f64>()
-                    / n;
-                if best.is_none_or(|b| s > b.0) {
-                    best = Some((s, hi, dx, dy));
+    // the branch and bound over the blocks, skipping the offsets `skip` refuses
+    let search = |skip: &dyn Fn(i64, i64) -> bool| {
+        let mut best: Option<(f64, usize, i64, i64)> = None;
+        for &(bound, hi, bx, by) in &blocks {
+            if best.is_some_and(|b| bound <= b.0) {
+                break;
+            }
+            let cells = &headings[hi].1;
+            for dy in by..(by + f).min(w + 1) {
+                for dx in bx..(bx + f).min(w + 1) {
+                    if skip(dx, dy) {
+                        continue;
+                    }
+                    let s: f64 = cells
+                        .iter()
+                        .map(|&(x, y)| f64::from(grid.cell(&grid.cells, x + dx, y + dy)))
+                        .sum::<f64>()
+                        / n;
+                    if best.is_none_or(|b| s > b.0) {
+                        best = Some((s, hi, dx, dy));
+                    }
                 }
             }
         }
-    }
-    best.map(|(score, hi, dx, dy)| CorrelativeMatch {
-        pose: Se2::from_parts(
-            So2::from_angle(headings[hi].0),
-            t0 + Vector2::new(dx as f64 * res, dy as f64 * res),
-        ),
-        score,
-    })
+        best.map(|(score, hi, dx, dy)| CorrelativeMatch {
+            pose: Se2::from_parts(
+                So2::from_angle(headings[hi].0),
+                t0 + Vector2::new(dx as f64 * res, dy as f64 * res),
+            ),
+            score,
+        })
+    };
+    let best = search(&|_, _| false)?;
+    let runner_up = separation_m.and_then(|sep| {
+        let centre = (best.pose.translation() - t0) / res;
+        let sep2 = (sep / res) * (sep / res);
+        search(&|dx, dy| (dx as f64 - centre.x).powi(2) + (dy as f64 - centre.y).powi(2) <= sep2)
+    });
+    Some((best, runner_up))
 }
 
 #[cfg(test)]
@@ -241,5 +281,55 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_corridor_with_repeated_doors_has_a_runner_up_as_good_as_the_best() {
+        // two walls with a door post every 2 m: shifted by 2 m along the walls the scan
+        // fits as well as at the true pose
+        let mut map = Vec::new();
+        for i in -200..=200 {
+            let x = 0.05 * i as f64;
+            map.push(Point2::new(x, 1.0));
+            map.push(Point2::new(x, -1.0));
+        }
+        for k in -5..=5 {
+            for j in 0..6 {
+                map.push(Point2::new(2.0 * k as f64, 1.0 - 0.05 * j as f64));
+            }
+        }
+        let scan: Vec<_> = map.iter().filter(|p| p.x.abs() <= 3.0).copied().collect();
+        let g = LikelihoodGrid::new(&map, 0.1, 0.1, 3.0);
+        let window = SearchWindow {
+            linear_m: 2.5,
+            angular_rad: 0.1,
+            angular_step_rad: 0.02,
+            coarse_factor: 4,
+        };
+        let prior = Se2::new(0.3, 0.0, 0.0);
+        let (best, second) =
+            correlative_match_with_runner_up(&g, &scan, &prior, &window, Some(0.5)).unwrap();
+        let second = second.unwrap();
+        // both at a whole number of post spacings from the truth, which one wins is a tie
+        let on_a_post = |p: &Se2| {
+            let t = p.translation();
+            (t.x / 2.0 - (t.x / 2.0).round()).abs() * 2.0 < 0.11 && t.y.abs() < 0.11
+        };
+        assert!(on_a_post(&best.pose), "{:?}", best.pose);
+        assert!(on_a_post(&second.pose), "{:?}", second.pose);
+        assert!((second.pose.translation() - best.pose.translation()).norm() > 1.5);
+        assert!(second.score > 0.9 * best.score, "{} vs {}", second.score, best.score);
+        // without the posts' repetition (one post only) the runner-up is clearly worse
+        let single: Vec<_> =
+            map.iter().filter(|p| p.y.abs() > 0.99 || p.x.abs() < 0.01).copied().collect();
+        let g = LikelihoodGrid::new(&single, 0.1, 0.1, 3.0);
+        let scan: Vec<_> = single.iter().filter(|p| p.x.abs() <= 3.0).copied().collect();
+        let (best, second) =
+            correlative_match_with_runner_up(&g, &scan, &prior, &window, Some(0.5)).unwrap();
+        assert!(best.pose.translation().norm() < 0.11, "{:?}", best.pose);
+        assert!(second.unwrap().score < best.score);
+        // the plain search is the same best match
+        let plain = correlative_match(&g, &scan, &prior, &window).unwrap();
+        assert_eq!(plain, best);
     }
 }

@@ -11,7 +11,10 @@ pub mod odometry;
 pub mod raycast;
 
 pub use config::{IcpConfig, LidarConfig, LoopClosureConfig, OdometryConfig};
-pub use correlative::{CorrelativeMatch, LikelihoodGrid, SearchWindow, correlative_match};
+pub use correlative::{
+    CorrelativeMatch, LikelihoodGrid, SearchWindow, correlative_match,
+    correlative_match_with_runner_up,
+};
 pub use error::LidarError;
 pub use grid::voxel_downsample;
 pub use icp::{IcpOutcome, LineMap, PointToLineIcp, point_to_line_residual};

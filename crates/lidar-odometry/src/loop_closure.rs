@@ -6,7 +6,7 @@ use slam_core::stages::LoopClosure;
 use slam_core::{LieGroup, LoopCloser, Se2, Timestamp};
 
 use crate::config::LoopClosureConfig;
-use crate::correlative::{LikelihoodGrid, SearchWindow, correlative_match};
+use crate::correlative::{LikelihoodGrid, SearchWindow, correlative_match_with_runner_up};
 use crate::error::{LidarError, check_finite};
 use crate::grid::voxel_downsample;
 use crate::icp::{LineMap, PointToLineIcp};
@@ -26,6 +26,9 @@ pub struct CandidateReport {
     pub matched: u64,
     /// The correlative score (mean likelihood, `[0, 1]`), if the search ran.
     pub score: Option<f64>,
+    /// The runner-up's score (the best pose more than `ambiguity_separation_m` from the
+    /// match), if the ambiguity test ran.
+    pub runner_up_score: Option<f64>,
     /// The refinement's inlier ratio, if it ran.
     pub inlier_ratio: Option<f64>,
     /// The refinement's RMSE (m), if it ran.
@@ -47,7 +50,9 @@ pub struct CandidateReport {
 /// (eligible ones only) in `c`'s frame; the query's points are matched against the submap's
 /// likelihood grid by [`correlative_match`] around the prior `T̂ = X_c⁻¹ X_q` within
 /// `clamp(kσ, search_linear_m, max_search_linear_m)` and `max(search_angular_rad, kσ_θ)`;
-/// a score below `min_score` rejects it. The best pose is refined by point-to-line ICP against
+/// a score below `min_score` rejects it, and so does a runner-up (the best pose more than
+/// `ambiguity_separation_m` from the match) scoring above `max_runner_up_ratio` times the
+/// match's score: the scan fits two places of the submap. The best pose is refined by point-to-line ICP against
 /// the submap, which must keep `min_inlier_ratio` of the query's points within
 /// `refine_max_distance_m`, an RMSE below `max_rmse_m`, no degenerate direction, and stay
 /// within `max_refine_shift_m` of the correlative pose. The closure's information is the
@@ -118,6 +123,7 @@ impl LoopDetector {
         let mut report = CandidateReport {
             matched: c.id,
             score: None,
+            runner_up_score: None,
             inlier_ratio: None,
             rmse_m: None,
             rejected: None,
@@ -155,14 +161,29 @@ impl LoopDetector {
         );
         // one point per grid cell is all the correlative score can tell apart
         let coarse_query = voxel_downsample(&query, cfg.grid_resolution_m);
-        let Some(found) = correlative_match(&grid, &coarse_query, &prior, &window) else {
+        let separation = (cfg.max_runner_up_ratio < 1.0).then_some(cfg.ambiguity_separation_m);
+        let Some((found, runner_up)) =
+            correlative_match_with_runner_up(&grid, &coarse_query, &prior, &window, separation)
+        else {
             report.rejected = Some("the query has no points".into());
             return (report, None);
         };
         report.score = Some(found.score);
+        report.runner_up_score = runner_up.map(|r| r.score);
         if found.score < cfg.min_score {
             report.rejected =
                 Some(format!("correlative score {:.3} below {}", found.score, cfg.min_score));
+            return (report, None);
+        }
+        if let Some(r) = runner_up
+            && r.score > cfg.max_runner_up_ratio * found.score
+        {
+            report.rejected = Some(format!(
+                "ambiguous: a pose {:.2} m away scores {:.3} against the best {:.3}",
+                (r.pose.translation() - found.pose.translation()).norm(),
+                r.score,
+                found.score
+            ));
             return (report, None);
         }
         let refined = LineMap::new(&submap, &cfg.icp).and_then(|map| {

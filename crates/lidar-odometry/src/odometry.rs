@@ -8,6 +8,7 @@ use slam_core::stages::OdometryUpdate;
 use slam_core::{LaserOdometry, LieGroup, Se2, Timestamp};
 
 use crate::config::OdometryConfig;
+use crate::correlative::{LikelihoodGrid, SearchWindow, correlative_match};
 use crate::error::{LidarError, check_finite};
 use crate::grid::voxel_downsample;
 use crate::icp::{IcpOutcome, LineMap, PointToLineIcp};
@@ -79,6 +80,8 @@ pub struct LidarOdometry {
     icp: PointToLineIcp,
     keyframes: VecDeque<Keyframe>,
     map: Option<LineMap>,
+    /// The local map's likelihood grid for the heading search (when it is on).
+    grid: Option<LikelihoodGrid>,
     threshold: AdaptiveThreshold,
     last: Option<(Timestamp, Se2)>,
     prev: Option<(Timestamp, Se2)>,
@@ -97,6 +100,7 @@ impl LidarOdometry {
             icp,
             keyframes: VecDeque::new(),
             map: None,
+            grid: None,
             threshold,
             last: None,
             prev: None,
@@ -148,6 +152,15 @@ impl LidarOdometry {
             pts.extend(kf.points.iter().map(|p| kf.world_from_sensor.transform_point(p)));
         }
         let pts = voxel_downsample(&pts, self.config.map_voxel_m);
+        let c = &self.config;
+        self.grid = (c.heading_search_rad > 0.0).then(|| {
+            LikelihoodGrid::new(
+                &pts,
+                c.heading_search_resolution_m,
+                c.heading_search_sigma_m,
+                c.heading_search_linear_m,
+            )
+        });
         self.map = Some(LineMap::new(&pts, &self.config.icp)?);
         Ok(())
     }
@@ -171,6 +184,23 @@ impl LidarOdometry {
         d.translation().norm() >= self.config.keyframe_distance_m
             || d.angle_rad().abs() >= self.config.keyframe_angle_rad
             || stamp.seconds_since(kf.stamp) >= self.config.keyframe_interval_s
+    }
+
+    /// The prediction with its heading from the correlative heading search (see
+    /// [`OdometryConfig::heading_search_rad`]); `None` when the search is off or finds
+    /// nothing.
+    fn search_heading(&self, scan: &[Point2<f64>], prediction: &Se2) -> Option<Se2> {
+        let c = &self.config;
+        let grid = self.grid.as_ref()?;
+        let query = voxel_downsample(scan, c.heading_search_resolution_m);
+        let window = SearchWindow {
+            linear_m: c.heading_search_linear_m,
+            angular_rad: c.heading_search_rad,
+            angular_step_rad: c.heading_search_step_rad,
+            coarse_factor: 4,
+        };
+        correlative_match(grid, &query, prediction, &window)
+            .map(|found| Se2::from_parts(*found.pose.rotation(), *prediction.translation()))
     }
 
     /// The constant-velocity prediction of `previous_sensor_from_sensor` at `stamp`.
@@ -223,21 +253,39 @@ impl LaserOdometry for LidarOdometry {
         };
         let delta = motion_guess.copied().unwrap_or_else(|| self.constant_velocity(stamp));
         let prediction = last_pose.compose(&delta);
+        let searched = self.search_heading(&scan, &prediction);
         let sigma = self.threshold.sigma_m();
         let min_ratio = self.config.min_inlier_ratio;
         let ratio_of = |o: &IcpOutcome| o.registration.inliers as f64 / o.source_used.max(1) as f64;
+        let prior = (motion_guess.is_some()
+            && self.config.guess_prior_sigmas.iter().any(|v| *v > 0.0))
+        .then_some(self.config.guess_prior_sigmas);
+        let align = |map: &LineMap, start: &Se2, s: f64| {
+            self.icp.align_with_prior(&scan, map, start, 3.0 * s, s / 3.0, prior)
+        };
         let outcome = match &self.map {
             Some(map) => {
-                let first = self.icp.align(&scan, map, &prediction, 3.0 * sigma, sigma / 3.0);
+                let mut first = align(map, &prediction, sigma);
+                // A second start at the searched heading when it disagrees with the
+                // prediction; the registration that keeps more inliers wins (the prediction's
+                // on a tie).
+                if let Some(start) = searched
+                    && (start.angle_rad() - prediction.angle_rad()).abs()
+                        > 1.5 * self.config.heading_search_step_rad
+                {
+                    let second = align(map, &start, sigma);
+                    let inliers = |r: &Result<IcpOutcome, LidarError>| {
+                        r.as_ref().map_or(0, |o| o.registration.inliers)
+                    };
+                    if inliers(&second) > inliers(&first) {
+                        first = second;
+                    }
+                }
                 let weak = first.as_ref().map_or(true, |o| ratio_of(o) < min_ratio);
                 // The prediction was worse than the statistics said (a sudden turn): once more
                 // with the widest threshold, from the same prediction.
                 let wide = self.config.max_sigma_m;
-                if weak && wide > sigma {
-                    self.icp.align(&scan, map, &prediction, 3.0 * wide, wide / 3.0)
-                } else {
-                    first
-                }
+                if weak && wide > sigma { align(map, &prediction, wide) } else { first }
             }
             None => Err(LidarError::TooFewPoints { what: "local map", got: 0, need: 1 }),
         };
