@@ -184,8 +184,8 @@ pub struct OdometryConfig {
     pub heading_search_step_rad: f64,
     /// The heading search's translation half-width (m). Default 0.2.
     pub heading_search_linear_m: f64,
-    /// Cell side of the local map's likelihood grid (m). Default 0.1 (0.05 costs Intel a quarter
-    /// of its speed for no gain in accuracy).
+    /// Cell side of the local map's likelihood grid (m). Default 0.1 (0.05 cost Intel a quarter
+    /// of its speed for 0.001 m on ACES's short relations).
     pub heading_search_resolution_m: f64,
     /// The likelihood grid's Gaussian σ (m). Default 0.1 (1° beams are 9 cm apart at 5 m).
     pub heading_search_sigma_m: f64,
