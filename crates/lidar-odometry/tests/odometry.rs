@@ -205,3 +205,41 @@ fn the_default_config_parses_and_rejects_unknown_fields() {
     );
     cfg.validate().unwrap();
 }
+
+/// Driving straight with an exact guess (the adaptive threshold shrinks to its floor), then
+/// turning in place with a wheel guess that under-reports every turn by 0.1 rad (5.7°, as
+/// ACES's odometry does turning fast): the heading search finds the turn, ICP from the guess
+/// alone settles short of it. The largest heading error.
+fn turn_in_place(heading_search_rad: f64) -> f64 {
+    let world = common::hall();
+    let config = OdometryConfig { heading_search_rad, ..OdometryConfig::default() };
+    let mut odo = LidarOdometry::new(config).unwrap();
+    let mut rng = slam_testkit::rng(7);
+    let mut truth = vec![Se2::new(-7.0, -4.0, 0.0)];
+    let mut guesses = vec![None];
+    for _ in 0..15 {
+        let step = Se2::new(0.1, 0.0, 0.0);
+        truth.push(truth.last().unwrap().compose(&step));
+        guesses.push(Some(step));
+    }
+    for _ in 0..8 {
+        truth.push(truth.last().unwrap().compose(&Se2::new(0.0, 0.0, 0.3)));
+        guesses.push(Some(Se2::new(0.0, 0.0, 0.2)));
+    }
+    let mut worst = 0.0f64;
+    for (i, (pose, guess)) in truth.iter().zip(&guesses).enumerate() {
+        let scan = common::noisy(&world.scan(pose, 180, PI, 30.0), 0.01, &mut rng);
+        let up = odo.process(stamp(i), &scan, guess.as_ref()).unwrap();
+        let t = truth[0].inverse().compose(pose);
+        worst = worst.max(t.inverse().compose(&up.world_from_sensor).angle_rad().abs());
+    }
+    worst
+}
+
+#[test]
+fn the_heading_search_recovers_turns_the_wheel_guess_under_reports() {
+    let with = turn_in_place(OdometryConfig::default().heading_search_rad);
+    let without = turn_in_place(0.0);
+    assert!(with < 0.01, "heading error with the search {with} rad (without {without})");
+    assert!(without > 2.0 * with, "without the search {without} rad, with {with}");
+}
