@@ -371,7 +371,11 @@ pub struct LoopClosureConfig {
     /// Default 0.1.
     pub likelihood_sigma_m: f64,
     /// Half-width of the correlative search window in x and y around the prior (m), without
-    /// an uncertainty or with a small one. Default 1.
+    /// an uncertainty or with a small one. Default 2 (the uncertainty the pipeline gives is the
+    /// drift since the last closure, with any place, and understates the drift relative to a
+    /// place last seen minutes ago: with 1 m, ACES missed a corridor revisit at a loop score
+    /// threshold of 0.65 and ended 0.0549 m, with 2 m 0.0355 m; 0.7, 0.72, 0.75 give 0.0348,
+    /// 0.0350, 0.0346 m with 2 m; Intel 0.0133 m either way).
     pub search_linear_m: f64,
     /// The window's half-width grows with the uncertainty (`k σ`) up to this (m). Default 4.
     pub max_search_linear_m: f64,
@@ -433,7 +437,7 @@ impl Default for LoopClosureConfig {
             submap_keyframes: 5,
             grid_resolution_m: 0.1,
             likelihood_sigma_m: 0.1,
-            search_linear_m: 1.0,
+            search_linear_m: 2.0,
             max_search_linear_m: 4.0,
             search_angular_rad: 0.35,
             angular_step_rad: 0.02,
