@@ -48,8 +48,9 @@ pub struct CandidateReport {
 ///
 /// **Verification** of a candidate `c`: its submap is the keyframes `c ± submap_keyframes`
 /// (eligible ones only) in `c`'s frame; the query's points are matched against the submap's
-/// likelihood grid by [`correlative_match`] around the prior `T̂ = X_c⁻¹ X_q` within
-/// `clamp(kσ, search_linear_m, max_search_linear_m)` and `max(search_angular_rad, kσ_θ)`;
+/// likelihood grid by [`correlative_match`](crate::correlative_match) around the prior
+/// `T̂ = X_c⁻¹ X_q` within `clamp(kσ, search_linear_m, max_search_linear_m)` and
+/// `max(search_angular_rad, kσ_θ)`;
 /// a score below `min_score` rejects it, and so does a runner-up (the best pose more than
 /// `ambiguity_separation_m` from the match) scoring above `max_runner_up_ratio` times the
 /// match's score: the scan fits two places of the submap. The best pose is refined by point-to-line ICP against
