@@ -49,15 +49,24 @@ impl LikelihoodGrid {
         let mut cells = vec![0.0f32; width * height];
         let reach = (3.0 * sigma_m / resolution_m).ceil() as i64;
         let inv2s2 = 1.0 / (2.0 * sigma_m * sigma_m);
+        // the Gaussian is separable: exp(−(dx² + dy²)/2σ²) = exp(−dx²/2σ²) · exp(−dy²/2σ²),
+        // so each point costs 2(2·reach + 1) exponentials instead of (2·reach + 1)²
+        let side = (2 * reach + 1) as usize;
+        let (mut gx, mut gy) = (vec![0.0f64; side], vec![0.0f64; side]);
         for p in points {
             let cx = ((p.x - origin.x) / resolution_m).floor() as i64;
             let cy = ((p.y - origin.y) / resolution_m).floor() as i64;
+            for (k, (vx, vy)) in gx.iter_mut().zip(gy.iter_mut()).enumerate() {
+                let o = k as i64 - reach;
+                let xc = origin.x + ((cx + o) as f64 + 0.5) * resolution_m;
+                let yc = origin.y + ((cy + o) as f64 + 0.5) * resolution_m;
+                *vx = (-(xc - p.x).powi(2) * inv2s2).exp();
+                *vy = (-(yc - p.y).powi(2) * inv2s2).exp();
+            }
             for iy in (cy - reach).max(0)..=(cy + reach).min(height as i64 - 1) {
-                let yc = origin.y + (iy as f64 + 0.5) * resolution_m;
+                let wy = gy[(iy - cy + reach) as usize];
                 for ix in (cx - reach).max(0)..=(cx + reach).min(width as i64 - 1) {
-                    let xc = origin.x + (ix as f64 + 0.5) * resolution_m;
-                    let d2 = (xc - p.x).powi(2) + (yc - p.y).powi(2);
-                    let v = (-d2 * inv2s2).exp() as f32;
+                    let v = (gx[(ix - cx + reach) as usize] * wy) as f32;
                     let c = &mut cells[iy as usize * width + ix as usize];
                     if v > *c {
                         *c = v;
