@@ -132,3 +132,71 @@ fn gtsam_options_follow_gtsam_lm_iterate_for_iterate() {
         );
     }
 }
+
+/// Everything an optimisation produced, as bits: iterations, the cost of every iteration, every
+/// variable (its `Debug` form prints each stored number exactly) and the marginal covariances.
+fn optimized_bits(g2o: &pgo_core::g2o::G2oGraph, options: &OptimizerOptions) -> Vec<String> {
+    let mut p = Problem::from_g2o(g2o, RobustKernel::none()).expect("problem");
+    let opt = Optimizer::new(options.clone()).with_fixed(p.fixed.iter().copied());
+    let (r, marginals) = opt.run_with_marginals(&p.graph, &mut p.values, None).expect("optimises");
+    let mut out = vec![format!("{} iterations, {:?}", r.iterations, r.termination)];
+    out.extend(r.log.iter().map(|it| format!("{:016x}", it.cost.to_bits())));
+    for (key, value) in p.values.iter() {
+        let any = value.as_any();
+        let text = if let Some(x) = any.downcast_ref::<slam_core::lie::Se2>() {
+            format!("{x:?}")
+        } else if let Some(x) = any.downcast_ref::<slam_core::lie::Se3>() {
+            format!("{x:?}")
+        } else {
+            panic!("{key}: unexpected variable type {}", value.type_name())
+        };
+        out.push(format!("{key}: {text}"));
+    }
+    for (key, c) in marginals.iter() {
+        let bits: Vec<String> = c.iter().map(|x| format!("{:016x}", x.to_bits())).collect();
+        out.push(format!("{key}: {}", bits.join(" ")));
+    }
+    out
+}
+
+/// The linearisation and the assembly of `H` run on the rayon pool: on real graphs, 2-D and
+/// 3-D, the optimisation and its marginals are bit-identical with 1, 2 and 3 threads and with
+/// `parallel: false`. (It also catches faer's parallel kernels: with `Par::rayon(2)` in the
+/// sparse solves, sphere2500's result differs in the last bits, as faer's parallel
+/// matrix-vector products are not bit-identical across thread counts.)
+#[test]
+fn real_graphs_give_the_same_bits_whatever_the_thread_count() {
+    let dir = match slam_testkit::dataset("g2o") {
+        Ok(root) => root,
+        Err(skip) => return eprintln!("{skip}"),
+    };
+    for name in [
+        "g2o/2d/intel.g2o",
+        "g2o/2d/M3500.g2o",
+        "g2o/3d/sphere2500.g2o",
+        "g2o/3d/parking-garage.g2o",
+    ] {
+        let mut g = read_g2o_file(dir.join(name), &ReadOptions::default()).expect("parses");
+        initialize(&mut g, InitMode::File).expect("initial guess");
+        for options in [OptimizerOptions::default(), OptimizerOptions::gtsam()] {
+            let run = |threads: usize, parallel: bool| {
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+                pool.install(|| {
+                    optimized_bits(&g, &OptimizerOptions { parallel, ..options.clone() })
+                })
+            };
+            let serial = run(1, false);
+            assert!(serial.len() > 100, "{name}: {} entries", serial.len());
+            for (threads, parallel) in [(1, true), (2, true), (3, true), (2, false)] {
+                let other = run(threads, parallel);
+                assert_eq!(other.len(), serial.len(), "{name}");
+                if let Some(i) = (0..serial.len()).find(|&i| other[i] != serial[i]) {
+                    panic!(
+                        "{name}, {threads} threads (parallel {parallel}): {} instead of {}",
+                        other[i], serial[i]
+                    );
+                }
+            }
+        }
+    }
+}
