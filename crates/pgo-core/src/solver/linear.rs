@@ -3,8 +3,17 @@
 //! already in its fill-reducing order (module `structure`), lower triangle, which is what faer's
 //! supernodal factorisation reads without copying or permuting.
 //!
-//! Factorisation and solves run sequentially (`Par::Seq`) so results do not depend on the
-//! thread count.
+//! Factorisation and solves run sequentially (`Par::Seq`). faer's parallel kernels (its `rayon`
+//! feature, `Par::rayon(n)`) were measured against this and dropped: faer's supernodal
+//! factorisation visits the supernodes one after another either way and only splits the dense
+//! kernels within one; those (matrix products, dense Cholesky, triangular solves with several
+//! right-hand sides) gave the same bits with 1 and 2 threads, but its matrix-vector products,
+//! which the solves use, do not (sphere2500's optimum then differs in the last bits, caught by
+//! `tests/datasets.rs`); and with two threads on the 2-core shared machine one factorisation of
+//! sphere2500 took 38–58 ms (fastest of 21, in five runs) against 22–27 ms sequential,
+//! parking-garage 5.7–6.2 against 3.6–3.8 ms, M3500 3.8 against 2.7 ms, and LM to GTSAM's
+//! optimum on sphere2500 0.30–0.31 s against 0.22–0.23 s (load average 2.5–3.8 from other
+//! work: there is no idle second core to win).
 
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt::factor::{LltError, LltRegularization};
