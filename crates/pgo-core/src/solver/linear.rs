@@ -28,6 +28,9 @@ use faer::{Conj, MatMut, Par, Side};
 use super::structure::Structure;
 use crate::error::PgoError;
 
+mod multifrontal;
+use multifrontal::Multifrontal;
+
 /// A reusable sparse Cholesky solver for one [`Structure`].
 pub(crate) struct SparseCholesky {
     pattern: SymbolicSparseColMat<usize>,
@@ -35,6 +38,11 @@ pub(crate) struct SparseCholesky {
     l_values: Vec<f64>,
     buffer: MemBuffer,
     factored: bool,
+    /// The parallel multifrontal numeric factorisation on faer's symbolic structure (`None`
+    /// if the structure does not suit it: faer's own numeric factorisation is used then).
+    multifrontal: Option<Multifrontal>,
+    /// Its work space (the children's update matrices).
+    arena: Vec<f64>,
 }
 
 impl SparseCholesky {
@@ -72,7 +80,25 @@ impl SparseCholesky {
         let buffer = MemBuffer::try_new(req)
             .map_err(|_| PgoError::LinearSolver("out of memory for the factorisation".into()))?;
         let l_values = vec![0.0; symbolic.len_val()];
-        Ok(Self { pattern, symbolic, l_values, buffer, factored: false })
+        let mut solver = Self {
+            pattern,
+            symbolic,
+            l_values,
+            buffer,
+            factored: false,
+            multifrontal: None,
+            arena: Vec::new(),
+        };
+        solver.multifrontal = Multifrontal::new(
+            solver.layout()?,
+            &structure.col_ptr,
+            &structure.row_idx,
+            rayon::current_num_threads(),
+        );
+        if let Some(mf) = &solver.multifrontal {
+            solver.arena = vec![0.0; mf.arena_len()];
+        }
+        Ok(solver)
     }
 
     /// Number of stored entries of the Cholesky factor.
@@ -88,6 +114,17 @@ impl SparseCholesky {
 
     /// As [`Self::factorize`], but a failure names the column whose pivot was not positive.
     pub(crate) fn factorize_or_pivot(&mut self, values: &[f64]) -> Result<(), usize> {
+        let Some(mf) = &self.multifrontal else {
+            return self.factorize_with_faer(values);
+        };
+        let result = mf.factorize(values, &mut self.l_values, &mut self.arena);
+        self.factored = result.is_ok();
+        result
+    }
+
+    /// As [`Self::factorize_or_pivot`], with faer's own (sequential, left-looking) numeric
+    /// factorisation.
+    fn factorize_with_faer(&mut self, values: &[f64]) -> Result<(), usize> {
         let a = SparseColMatRef::new(self.pattern.as_ref(), values);
         let result = self.symbolic.factorize_numeric_llt::<f64>(
             &mut self.l_values,
@@ -219,4 +256,137 @@ fn transpose_pattern(n: usize, col_ptr: &[usize], row_idx: &[usize]) -> (Vec<usi
         }
     }
     (t_ptr, t_idx)
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::BTreeSet;
+
+    use nalgebra::{DMatrix, Vector3, Vector6};
+    use rand::Rng;
+    use slam_core::graph::{FactorGraph, Key, NoiseModel, Values};
+    use slam_core::{LieGroup, Se3, So3};
+    use slam_testkit::rng;
+
+    use super::SparseCholesky;
+    use crate::BetweenFactor;
+    use crate::solver::{OptimizerOptions, hessian_at};
+
+    /// A random 3-D pose graph: a chain of `n` poses with loop edges to random earlier poses
+    /// (random spanning structure, so the elimination tree has subtrees of every size), poses
+    /// and measurements perturbed.
+    fn graph(n: usize, loops: usize, seed: u64) -> (FactorGraph, Values) {
+        let mut r = rng(seed);
+        let mut v = Values::new();
+        let key = |i: usize| Key::<Se3>::new(b'x', i as u32);
+        let mut twist = |s: f64| Vector6::from_fn(|_, _| r.random_range(-s..s));
+        let poses: Vec<Se3> = (0..n)
+            .map(|i| {
+                let t = i as f64 * 0.2;
+                Se3::new(So3::rz(t), Vector3::new(t.cos() * 4.0, t.sin() * 4.0, 0.1 * t))
+                    .compose(&Se3::exp(&twist(0.3)))
+            })
+            .collect();
+        let info = NoiseModel::from_information(DMatrix::identity(6, 6) * 50.0).unwrap();
+        let mut g = FactorGraph::new();
+        let mut r = rng(seed + 1);
+        for i in 1..n {
+            let z = poses[i - 1].between(&poses[i]);
+            g.add(BetweenFactor::new(key(i - 1), key(i), z, info.clone()).unwrap());
+        }
+        for _ in 0..loops {
+            let i = r.random_range(0..n);
+            let j = r.random_range(0..n);
+            if i != j {
+                let z = poses[i].between(&poses[j]);
+                g.add(BetweenFactor::new(key(i), key(j), z, info.clone()).unwrap());
+            }
+        }
+        for (i, p) in poses.iter().enumerate() {
+            // Away from the measurements' poses, so the Hessian is not the noise-free one.
+            let t = Vector6::new(0.01, -0.02, 0.03, 0.1, 0.0, -0.1) * (i % 5) as f64;
+            v.insert(key(i), p.compose(&Se3::exp(&t))).unwrap();
+        }
+        (g, v)
+    }
+
+    /// Factorises `values` on `threads` threads (the schedule is planned for that many).
+    fn factor_on(
+        threads: usize,
+        structure: &super::Structure,
+        values: &[f64],
+    ) -> (Result<Vec<f64>, usize>, Result<Vec<f64>, usize>) {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let mut solver = SparseCholesky::new(structure).unwrap();
+            let tasks =
+                solver.multifrontal.as_ref().expect("the multifrontal path").parallel_tasks();
+            if threads > 1 && structure.n > 1000 {
+                assert!(tasks > 1, "{threads} threads: {tasks} parallel tasks");
+            }
+            let ours = solver.factorize_or_pivot(values).map(|()| solver.l_values.clone());
+            let faer = solver.factorize_with_faer(values).map(|()| solver.l_values.clone());
+            (ours, faer)
+        })
+    }
+
+    #[test]
+    fn multifrontal_factor_matches_faers_and_not_the_thread_count() {
+        for (n, loops, seed) in [(40, 10, 1), (300, 120, 2), (600, 40, 3), (5, 0, 4)] {
+            let (g, v) = graph(n, loops, seed);
+            let fixed = BTreeSet::from([Key::<Se3>::new(b'x', 0).id()]);
+            let (structure, h) = hessian_at(&g, &v, &fixed, &OptimizerOptions::default()).unwrap();
+            let (reference, faer) = factor_on(1, &structure, &h);
+            let reference = reference.expect("positive definite");
+            let faer = faer.expect("positive definite");
+            let layout = SparseCholesky::new(&structure).unwrap().layout().unwrap();
+            let scale = reference.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            for s in 0..layout.n_supernodes() {
+                let nc = layout.begin[s + 1] - layout.begin[s];
+                let m = nc + layout.pattern(s).len();
+                for j in 0..nc {
+                    for i in 0..m {
+                        let k = layout.val_ptr[s] + j * m + i;
+                        if i < j {
+                            assert_eq!(reference[k], 0.0, "strict upper triangle of block {s}");
+                        } else {
+                            let d = (reference[k] - faer[k]).abs();
+                            assert!(
+                                d <= 1e-12 * scale,
+                                "L[{k}]: {} vs faer {}",
+                                reference[k],
+                                faer[k]
+                            );
+                        }
+                    }
+                }
+            }
+            for threads in [2, 3, 4] {
+                let (ours, _) = factor_on(threads, &structure, &h);
+                let ours = ours.expect("positive definite");
+                assert!(
+                    ours.iter().zip(&reference).all(|(a, b)| a.to_bits() == b.to_bits()),
+                    "n = {n}: the factor on {threads} threads differs from one thread's"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_non_positive_pivot_is_named_whatever_the_thread_count() {
+        let (g, v) = graph(300, 120, 5);
+        let fixed = BTreeSet::from([Key::<Se3>::new(b'x', 0).id()]);
+        let (structure, mut h) = hessian_at(&g, &v, &fixed, &OptimizerOptions::default()).unwrap();
+        // Break positive definiteness at two columns in different parts of the tree.
+        for c in [structure.n / 3, structure.n - 2] {
+            h[structure.diagonal[c]] = -1.0;
+        }
+        let (first, faer) = factor_on(1, &structure, &h);
+        let column = first.expect_err("not positive definite");
+        assert_eq!(Err(column), faer.map(|_| ()), "faer stops at the same column");
+        for threads in [2, 3] {
+            let (ours, _) = factor_on(threads, &structure, &h);
+            assert_eq!(ours.map(|_| ()), Err(column), "{threads} threads");
+        }
+    }
 }

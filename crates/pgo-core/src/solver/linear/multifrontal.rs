@@ -1,0 +1,546 @@
+//! A multifrontal numeric Cholesky factorisation on faer's supernodal symbolic structure,
+//! parallel over independent subtrees of the supernodal elimination tree and bit-identical
+//! whatever the thread count.
+//!
+//! faer's own supernodal factorisation is left-looking and visits the supernodes one after
+//! another: each gathers the updates of all its descendants, so the work at the top of the
+//! tree (the separators of a pose graph, where most of the flops are) cannot start before the
+//! whole tree below is done, and two threads only help inside the dense kernels of one
+//! supernode (which on pose graphs are too small to split; measured slower, see `linear.rs`).
+//! The multifrontal form does the same arithmetic in the other direction: supernode `s`
+//!
+//! 1. takes its columns of `A` and adds (*extend-add*) the update matrices `U_c` of its
+//!    children, in ascending child order, into its frontal matrix
+//!    `F = [F₁₁ ·; F₂₁ F₂₂]` (rows: its own columns, then its off-diagonal pattern);
+//! 2. factorises `F₁₁ = L₁₁ L₁₁ᵀ` (dense Cholesky) and solves `L₂₁ = F₂₁ L₁₁⁻ᵀ`; `[L₁₁; L₂₁]`
+//!    is its block of the factor, in faer's layout, so faer's triangular solves and the
+//!    marginals read it unchanged;
+//! 3. leaves `U_s = F₂₂ − L₂₁ L₂₁ᵀ` (lower triangle) for its parent.
+//!
+//! A supernode reads nothing but its own columns of `A` and its children's `U`, and every sum
+//! is formed in an order fixed by the tree, so the result does not depend on which thread ran
+//! which subtree. The schedule (module docs of [`Schedule`]) hands whole subtrees to the
+//! threads and runs the few supernodes above them afterwards, in order.
+//!
+//! This is the method of Duff & Reid (1983) and of CHOLMOD's and MUMPS's parallel factorisations;
+//! GTSAM's multifrontal elimination over its Bayes tree is the same computation.
+
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt::factor::{
+    LltError, LltRegularization, cholesky_in_place, cholesky_in_place_scratch,
+};
+use faer::linalg::matmul::triangular::{BlockStructure, matmul};
+use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
+use faer::reborrow::{Reborrow, ReborrowMut};
+use faer::{Accum, MatMut, MatRef, Par};
+use std::collections::HashSet;
+
+use rayon::prelude::*;
+
+use super::FactorLayout;
+
+/// Supernodes whose estimated work is below this share of the total are not split further
+/// when the schedule looks for independent subtrees.
+const MIN_SPLIT_SHARE: f64 = 1.0 / 64.0;
+
+/// The symbolic data the multifrontal factorisation needs beyond faer's supernodal layout:
+/// the supernodal tree, where each child's update lands in its parent, where each entry of
+/// `A` lands in the factor, the schedule and where each update matrix lives.
+#[derive(Clone, Debug)]
+pub(crate) struct Multifrontal {
+    layout: FactorLayout,
+    /// Children of each supernode, ascending.
+    children: Vec<Vec<usize>>,
+    /// For each supernode `c` with a parent `p`, the position of each of `c`'s pattern rows
+    /// among `p`'s frontal rows (its own columns first, then its pattern); concatenated as
+    /// `layout.rows`, so `rel[layout.row_ptr[c]..layout.row_ptr[c + 1]]`.
+    rel: Vec<usize>,
+    /// Start of each supernode's update matrix `U` (pattern × pattern, column-major) in the
+    /// update arena. Updates whose lifetimes do not overlap share space (module docs of
+    /// [`Schedule`]).
+    u_off: Vec<usize>,
+    /// For each stored entry of `A` (lower CSC, column by column), its position in the value
+    /// array of the factor.
+    a_target: Vec<usize>,
+    /// The first entry of `A` of each supernode's columns, and `A`'s length at the end.
+    a_ptr: Vec<usize>,
+    schedule: Schedule,
+}
+
+/// Which supernodes run where. `tasks` are disjoint unions of subtrees, each listed in
+/// postorder (children before parents), processed in parallel, heaviest first; `top` holds
+/// the remaining supernodes (ancestors of the tasks' roots), processed afterwards in
+/// ascending order (children first again) on the calling thread.
+///
+/// The update matrices live in one arena, cut into one region per task and one for the top
+/// (`regions`, in that order, ending with the arena's length). Within a region, an update
+/// lives from its supernode's step until its parent's and its space is then reused (first
+/// fit, planned once per structure): processing a subtree in postorder keeps few alive.
+#[derive(Clone, Debug, Default)]
+struct Schedule {
+    tasks: Vec<Vec<usize>>,
+    top: Vec<usize>,
+    regions: Vec<usize>,
+}
+
+impl Multifrontal {
+    /// The tree, relative indices and schedule for the factor `layout` of the lower CSC
+    /// pattern `(a_col_ptr, a_row_idx)`, planned for `threads` threads. `None` if the
+    /// layout lacks a property the method relies on (every child's pattern within its
+    /// parent's rows, every entry of `A` within the factor's pattern); faer's own
+    /// factorisation is then used.
+    pub(crate) fn new(
+        layout: FactorLayout,
+        a_col_ptr: &[usize],
+        a_row_idx: &[usize],
+        threads: usize,
+    ) -> Option<Self> {
+        let ns = layout.n_supernodes();
+        let mut parent = vec![usize::MAX; ns];
+        let mut children = vec![Vec::new(); ns];
+        let mut rel = Vec::with_capacity(layout.rows.len());
+        for c in 0..ns {
+            let pattern = layout.pattern(c);
+            let Some(&first) = pattern.first() else { continue };
+            let p = layout.supernode_of[first];
+            if p <= c {
+                return None;
+            }
+            parent[c] = p;
+            children[p].push(c);
+            let (pb, pe) = (layout.begin[p], layout.begin[p + 1]);
+            let p_pattern = layout.pattern(p);
+            // Both lists ascend: one merge walk.
+            let mut k = 0;
+            for &r in pattern {
+                if r < pe {
+                    rel.push(r - pb);
+                    continue;
+                }
+                while k < p_pattern.len() && p_pattern[k] < r {
+                    k += 1;
+                }
+                if k == p_pattern.len() || p_pattern[k] != r {
+                    return None;
+                }
+                rel.push(pe - pb + k);
+            }
+        }
+        let n = layout.supernode_of.len();
+        if a_col_ptr.len() != n + 1 {
+            return None;
+        }
+        let mut a_target = Vec::with_capacity(a_row_idx.len());
+        let mut a_ptr = Vec::with_capacity(ns + 1);
+        for s in 0..ns {
+            let (b, e) = (layout.begin[s], layout.begin[s + 1]);
+            a_ptr.push(a_col_ptr[b]);
+            for j in b..e {
+                for &i in &a_row_idx[a_col_ptr[j]..a_col_ptr[j + 1]] {
+                    if i < j {
+                        return None;
+                    }
+                    a_target.push(layout.position(i, j)?);
+                }
+            }
+        }
+        a_ptr.push(a_col_ptr[n]);
+        let mut schedule = Schedule::plan(&layout, &parent, &children, threads);
+        let sizes: Vec<usize> = (0..ns).map(|s| layout.pattern(s).len().pow(2)).collect();
+        let mut u_off = vec![0; ns];
+        schedule.regions.push(0);
+        for nodes in schedule.tasks.iter().chain(std::iter::once(&schedule.top)) {
+            let base = schedule.regions[schedule.regions.len() - 1];
+            let len = plan_arena(nodes, &children, &sizes, base, &mut u_off);
+            schedule.regions.push(base + len);
+        }
+        Some(Self { layout, children, rel, u_off, a_target, a_ptr, schedule })
+    }
+
+    /// Number of subtree bundles run in parallel (0 when planned for one thread).
+    #[cfg(test)]
+    pub(crate) fn parallel_tasks(&self) -> usize {
+        self.schedule.tasks.len()
+    }
+
+    /// Length of the update arena [`Self::factorize`] needs.
+    pub(crate) fn arena_len(&self) -> usize {
+        self.schedule.regions.last().copied().unwrap_or(0)
+    }
+
+    /// `A = L Lᵀ`: writes `L` into `l_values` (faer's supernodal layout, the strict upper
+    /// triangles of the diagonal blocks zero), with `arena` (of [`Self::arena_len`]) as work
+    /// space. On a non-positive pivot returns the smallest column index at which one was met.
+    pub(crate) fn factorize(
+        &self,
+        a_values: &[f64],
+        l_values: &mut [f64],
+        arena: &mut [f64],
+    ) -> Result<(), usize> {
+        let sched = &self.schedule;
+        // One mutable block of the factor per supernode, handed to the step that writes it.
+        let mut l_blocks = split_blocks(l_values, &self.layout.val_ptr);
+        let mut take = |nodes: &[usize]| -> Nodes<'_> {
+            nodes.iter().map(|&s| (s, l_blocks[s].take().unwrap_or_default())).collect()
+        };
+        let mut tasks: Vec<(Nodes<'_>, usize)> =
+            sched.tasks.iter().zip(&sched.regions).map(|(nodes, &b)| (take(nodes), b)).collect();
+        let mut top = take(&sched.top);
+        let mut poisoned = HashSet::new();
+        let failure = {
+            let mut regions = split_blocks(arena, &sched.regions);
+            let mut work: Vec<_> = tasks
+                .iter_mut()
+                .zip(regions.iter_mut())
+                .map(|((nodes, base), region)| (nodes, *base, region.take().unwrap_or_default()))
+                .collect();
+            type Work<'w, 'l> = (&'w mut Nodes<'l>, usize, &'l mut [f64]);
+            let run = |(nodes, base, region): &mut Work<'_, '_>| {
+                let mut poisoned = HashSet::new();
+                let failure = self.run(a_values, nodes, region, *base, &mut poisoned);
+                (failure, poisoned)
+            };
+            let results: Vec<(Option<usize>, HashSet<usize>)> = if work.len() > 1 {
+                work.par_iter_mut().map(run).collect()
+            } else {
+                work.iter_mut().map(run).collect()
+            };
+            let mut failure = None;
+            for (f, p) in results {
+                failure = min_option(failure, f);
+                poisoned.extend(p);
+            }
+            failure
+        };
+        // The top reads the tasks' roots' updates: it gets the whole arena.
+        let top_failure = self.run(a_values, &mut top, arena, 0, &mut poisoned);
+        min_option(failure, top_failure).map_or(Ok(()), Err)
+    }
+
+    /// Factorises the supernodes `nodes` (with their blocks of `L`) in the given order, each
+    /// one's children before it, with their updates in `region`, which starts at `base` of
+    /// the arena.
+    ///
+    /// A supernode whose pivot is not positive is added to `poisoned`, and so is every
+    /// supernode above a poisoned child (it is skipped). Returns the first column of the
+    /// smallest failing supernode that was not skipped: across all runs, the smallest of
+    /// these is the column at which this factorisation run in ascending supernode order
+    /// would stop, so the report does not depend on the schedule.
+    fn run(
+        &self,
+        a_values: &[f64],
+        nodes: &mut [(usize, &mut [f64])],
+        region: &mut [f64],
+        base: usize,
+        poisoned: &mut HashSet<usize>,
+    ) -> Option<usize> {
+        let mut failure = None;
+        let lay = &self.layout;
+        let max_cols = nodes.iter().map(|(s, _)| lay.begin[s + 1] - lay.begin[*s]).max()?;
+        let mut buffer = MemBuffer::new(cholesky_in_place_scratch::<f64>(
+            max_cols,
+            Par::Seq,
+            Default::default(),
+        ));
+        for (s, l) in nodes.iter_mut() {
+            let s = *s;
+            if !poisoned.is_empty() && self.children[s].iter().any(|c| poisoned.contains(c)) {
+                poisoned.insert(s);
+                continue;
+            }
+            let (b, e) = (lay.begin[s], lay.begin[s + 1]);
+            let ncols = e - b;
+            let p = lay.pattern(s).len();
+            let m = ncols + p;
+            let val_base = lay.val_ptr[s];
+            let off = self.u_off[s] - base;
+            let (left, rest) = region.split_at_mut(off);
+            let (u, right) = rest.split_at_mut(p * p);
+            // 1. F₁₁, F₂₁ from A; F₂₂ zero; the children's updates added.
+            l.fill(0.0);
+            u.fill(0.0);
+            for k in self.a_ptr[s]..self.a_ptr[s + 1] {
+                l[self.a_target[k] - val_base] = a_values[k];
+            }
+            for &c in &self.children[s] {
+                let pc = lay.pattern(c).len();
+                let at = self.u_off[c] - base;
+                let child = if at < off {
+                    &left[at..at + pc * pc]
+                } else {
+                    &right[at - off - p * p..][..pc * pc]
+                };
+                let rel = &self.rel[lay.row_ptr[c]..lay.row_ptr[c + 1]];
+                extend_add(child, rel, ncols, m, l, u, p);
+            }
+            // 2. L₁₁ and L₂₁.
+            let mut f = MatMut::from_column_major_slice_mut(l, m, ncols);
+            let (mut top, mut bottom) = f.rb_mut().split_at_row_mut(ncols);
+            if let Err(LltError::NonPositivePivot { index }) = cholesky_in_place(
+                top.rb_mut(),
+                LltRegularization::default(),
+                Par::Seq,
+                MemStack::new(&mut buffer),
+                Default::default(),
+            ) {
+                poisoned.insert(s);
+                failure = min_option(failure, Some(b + index));
+                continue;
+            }
+            // faer's dense Cholesky uses the strict upper triangle as work space; it is not
+            // part of L.
+            for j in 1..ncols {
+                for i in 0..j {
+                    top[(i, j)] = 0.0;
+                }
+            }
+            solve_lower_triangular_in_place(top.rb(), bottom.rb_mut().transpose_mut(), Par::Seq);
+            // 3. U = F₂₂ − L₂₁ L₂₁ᵀ (lower triangle).
+            if p > 0 {
+                let l21: MatRef<'_, f64> = bottom.rb();
+                matmul(
+                    MatMut::from_column_major_slice_mut(u, p, p),
+                    BlockStructure::TriangularLower,
+                    Accum::Add,
+                    l21,
+                    BlockStructure::Rectangular,
+                    l21.transpose(),
+                    BlockStructure::Rectangular,
+                    -1.0,
+                    Par::Seq,
+                );
+            }
+        }
+        failure
+    }
+}
+
+/// The smaller of two optional values (`None` counts as larger than any value).
+fn min_option(a: Option<usize>, b: Option<usize>) -> Option<usize> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some(a.min(b)),
+        (a, b) => a.or(b),
+    }
+}
+
+/// Supernodes to factorise, each with its block of the factor.
+type Nodes<'a> = Vec<(usize, &'a mut [f64])>;
+
+/// Places the updates of `nodes` (processed in that order; an update is freed once its parent
+/// is processed, if it was placed here) in a region starting at `base`: first fit in a list
+/// of free intervals. Writes the offsets into `u_off` and returns the region's length.
+fn plan_arena(
+    nodes: &[usize],
+    children: &[Vec<usize>],
+    sizes: &[usize],
+    base: usize,
+    u_off: &mut [usize],
+) -> usize {
+    let mut placed = HashSet::with_capacity(nodes.len());
+    // Free intervals (start, length), ascending and not touching one another.
+    let mut free: Vec<(usize, usize)> = Vec::new();
+    let mut end = 0;
+    for &s in nodes {
+        let need = sizes[s];
+        let at = if need == 0 {
+            0
+        } else if let Some(i) = free.iter().position(|&(_, len)| len >= need) {
+            let (start, len) = free[i];
+            if len == need {
+                free.remove(i);
+            } else {
+                free[i] = (start + need, len - need);
+            }
+            start
+        } else if let Some(&(start, _)) = free.last().filter(|&&(st, len)| st + len == end) {
+            free.pop();
+            end = start + need;
+            start
+        } else {
+            end += need;
+            end - need
+        };
+        u_off[s] = base + at;
+        placed.insert(s);
+        for &c in &children[s] {
+            if sizes[c] > 0 && placed.contains(&c) {
+                release(&mut free, u_off[c] - base, sizes[c]);
+            }
+        }
+    }
+    end
+}
+
+/// Returns `[start, start + len)` to the free list, merging it with its neighbours.
+fn release(free: &mut Vec<(usize, usize)>, start: usize, len: usize) {
+    let i = free.partition_point(|&(s, _)| s < start);
+    free.insert(i, (start, len));
+    if i + 1 < free.len() && free[i].0 + free[i].1 == free[i + 1].0 {
+        free[i].1 += free[i + 1].1;
+        free.remove(i + 1);
+    }
+    if i > 0 && free[i - 1].0 + free[i - 1].1 == free[i].0 {
+        free[i - 1].1 += free[i].1;
+        free.remove(i);
+    }
+}
+
+/// Adds the lower triangle of the child update `u` (`p_c × p_c`, column-major), whose rows
+/// land at `rel` among the parent's `m` frontal rows, to the parent's front: columns before
+/// `ncols` go to its factor block `l` (`m × ncols`), the others to its update `u_parent`
+/// (`p × p`, rows and columns shifted by `ncols`).
+fn extend_add(
+    u: &[f64],
+    rel: &[usize],
+    ncols: usize,
+    m: usize,
+    l: &mut [f64],
+    u_parent: &mut [f64],
+    p: usize,
+) {
+    let pc = rel.len();
+    for j in 0..pc {
+        let col = &u[j * pc..(j + 1) * pc];
+        let tj = rel[j];
+        if tj < ncols {
+            let dst = &mut l[tj * m..(tj + 1) * m];
+            for i in j..pc {
+                dst[rel[i]] += col[i];
+            }
+        } else {
+            let dst = &mut u_parent[(tj - ncols) * p..(tj - ncols + 1) * p];
+            for i in j..pc {
+                dst[rel[i] - ncols] += col[i];
+            }
+        }
+    }
+    debug_assert!(rel.iter().all(|&r| r < m));
+}
+
+/// Splits `values` at the offsets `ptr` (ascending, from 0 to `values.len()`) into one
+/// mutable block per interval.
+fn split_blocks<'a>(values: &'a mut [f64], ptr: &[usize]) -> Vec<Option<&'a mut [f64]>> {
+    let mut blocks = Vec::with_capacity(ptr.len().saturating_sub(1));
+    let mut rest = values;
+    for w in ptr.windows(2) {
+        let (block, tail) = std::mem::take(&mut rest).split_at_mut(w[1] - w[0]);
+        blocks.push(Some(block));
+        rest = tail;
+    }
+    blocks
+}
+
+impl Schedule {
+    /// Splits the supernodal tree for `threads` threads: starting from the roots as tasks,
+    /// the heaviest task is split (its root moves to `top`, its children become tasks) while
+    /// it carries more than [`MIN_SPLIT_SHARE`] of the work; of all the splits seen, the one
+    /// with the smallest estimated time (the top's work plus the longest thread of a
+    /// longest-task-first assignment) is kept. The tasks are then packed, longest first, into
+    /// a few bundles per thread, so that a thread that finishes early can take another.
+    fn plan(
+        layout: &FactorLayout,
+        parent: &[usize],
+        children: &[Vec<usize>],
+        threads: usize,
+    ) -> Self {
+        let ns = layout.n_supernodes();
+        if threads <= 1 || ns < 2 {
+            return Self { tasks: Vec::new(), top: (0..ns).collect(), regions: Vec::new() };
+        }
+        // Flops of a supernode with c columns and p pattern rows: Cholesky c³/3, solve c²p,
+        // update c·p²; plus its update's extend-add into the parent, p²/2.
+        let work: Vec<f64> = (0..ns)
+            .map(|s| {
+                let c = (layout.begin[s + 1] - layout.begin[s]) as f64;
+                let p = layout.pattern(s).len() as f64;
+                c * c * c / 3.0 + c * c * p + c * p * p + 0.5 * p * p
+            })
+            .collect();
+        // Children precede their parents, so one ascending pass sums the subtrees.
+        let mut subtree = work.clone();
+        for s in 0..ns {
+            if parent[s] != usize::MAX {
+                subtree[parent[s]] += subtree[s];
+            }
+        }
+        let total: f64 = work.iter().sum();
+        let mut tasks: Vec<usize> = (0..ns).filter(|&s| parent[s] == usize::MAX).collect();
+        let estimate = |tasks: &[usize], top: f64| {
+            top + longest_first(tasks.iter().map(|&t| subtree[t]), threads)
+                .into_iter()
+                .fold(0.0, f64::max)
+        };
+        let mut top_work = 0.0;
+        let mut splits = Vec::new();
+        let (mut best, mut best_splits) = (estimate(&tasks, 0.0), 0);
+        while splits.len() < ns {
+            let Some((i, &t)) =
+                tasks.iter().enumerate().max_by(|a, b| subtree[*a.1].total_cmp(&subtree[*b.1]))
+            else {
+                break;
+            };
+            if subtree[t] < MIN_SPLIT_SHARE * total {
+                break;
+            }
+            tasks.swap_remove(i);
+            tasks.extend_from_slice(&children[t]);
+            splits.push(t);
+            top_work += work[t];
+            let e = estimate(&tasks, top_work);
+            if e < best {
+                (best, best_splits) = (e, splits.len());
+            }
+        }
+        // Replay the best split.
+        let mut top: Vec<usize> = splits[..best_splits].to_vec();
+        let mut roots: Vec<usize> = (0..ns).filter(|&s| parent[s] == usize::MAX).collect();
+        for &t in &top {
+            roots.retain(|&r| r != t);
+            roots.extend_from_slice(&children[t]);
+        }
+        top.sort_unstable();
+        // Bundle the subtrees: a few bundles per thread, filled longest task first.
+        roots.sort_by(|a, b| subtree[*b].total_cmp(&subtree[*a]).then(a.cmp(b)));
+        let n_bundles = (4 * threads).min(roots.len());
+        let mut bundles: Vec<(f64, Vec<usize>)> = vec![(0.0, Vec::new()); n_bundles];
+        for &r in &roots {
+            let Some(lightest) = bundles.iter_mut().min_by(|a, b| a.0.total_cmp(&b.0)) else {
+                break;
+            };
+            lightest.0 += subtree[r];
+            postorder(r, children, &mut lightest.1);
+        }
+        bundles.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let tasks = bundles.into_iter().map(|(_, nodes)| nodes).filter(|n| !n.is_empty()).collect();
+        Self { tasks, top, regions: Vec::new() }
+    }
+}
+
+/// The loads of `threads` threads when jobs of the given sizes are handed out longest first,
+/// each to the least loaded thread.
+fn longest_first(sizes: impl Iterator<Item = f64>, threads: usize) -> Vec<f64> {
+    let mut sizes: Vec<f64> = sizes.collect();
+    sizes.sort_by(|a, b| b.total_cmp(a));
+    let mut loads = vec![0.0f64; threads.max(1)];
+    for size in sizes {
+        if let Some(l) = loads.iter_mut().min_by(|a, b| a.total_cmp(b)) {
+            *l += size;
+        }
+    }
+    loads
+}
+
+/// Appends the subtree of `root` to `out` in postorder (children in ascending order, each
+/// before its parent).
+fn postorder(root: usize, children: &[Vec<usize>], out: &mut Vec<usize>) {
+    // (node, next child to visit)
+    let mut stack = vec![(root, 0)];
+    while let Some((s, k)) = stack.pop() {
+        if let Some(&c) = children[s].get(k) {
+            stack.push((s, k + 1));
+            stack.push((c, 0));
+        } else {
+            out.push(s);
+        }
+    }
+}
