@@ -43,6 +43,8 @@ pub(crate) struct SparseCholesky {
     multifrontal: Option<Multifrontal>,
     /// Its work space (the children's update matrices).
     arena: Vec<f64>,
+    /// The work space of its solves (the update vectors).
+    solve_work: Vec<f64>,
 }
 
 impl SparseCholesky {
@@ -88,6 +90,7 @@ impl SparseCholesky {
             factored: false,
             multifrontal: None,
             arena: Vec::new(),
+            solve_work: Vec::new(),
         };
         solver.multifrontal = Multifrontal::new(
             solver.layout()?,
@@ -97,6 +100,7 @@ impl SparseCholesky {
         );
         if let Some(mf) = &solver.multifrontal {
             solver.arena = vec![0.0; mf.arena_len()];
+            solver.solve_work = vec![0.0; mf.solve_work_len()];
         }
         Ok(solver)
     }
@@ -185,11 +189,20 @@ impl SparseCholesky {
         if !self.factored {
             return Err(PgoError::LinearSolver("solve without a factorisation".into()));
         }
+        if let Some(mf) = &self.multifrontal {
+            mf.solve_in_place(&self.l_values, rhs, &mut self.solve_work);
+            return Ok(());
+        }
+        self.solve_with_faer(rhs);
+        Ok(())
+    }
+
+    /// As [`Self::solve_in_place`], with faer's (sequential) supernodal solve.
+    fn solve_with_faer(&mut self, rhs: &mut [f64]) {
         let llt = LltRef::new(&self.symbolic, &self.l_values);
         let n = rhs.len();
         let rhs = MatMut::from_column_major_slice_mut(rhs, n, 1);
         llt.solve_in_place_with_conj(Conj::No, rhs, Par::Seq, MemStack::new(&mut self.buffer));
-        Ok(())
     }
 }
 
@@ -330,8 +343,28 @@ mod tests {
         })
     }
 
+    /// Solves `H x = b` for a fixed pseudo-random `b` on `threads` threads with our solve
+    /// and with faer's (both with our factor).
+    fn solve_on(
+        threads: usize,
+        structure: &super::Structure,
+        values: &[f64],
+    ) -> (Vec<f64>, Vec<f64>) {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let mut solver = SparseCholesky::new(structure).unwrap();
+            solver.factorize_or_pivot(values).expect("positive definite");
+            let b: Vec<f64> = (0..structure.n).map(|i| ((i * 7919) % 101) as f64 - 50.0).collect();
+            let mut ours = b.clone();
+            solver.solve_in_place(&mut ours).unwrap();
+            let mut faer = b;
+            solver.solve_with_faer(&mut faer);
+            (ours, faer)
+        })
+    }
+
     #[test]
-    fn multifrontal_factor_matches_faers_and_not_the_thread_count() {
+    fn multifrontal_factor_and_solve_match_faers_and_not_the_thread_count() {
         for (n, loops, seed) in [(40, 10, 1), (300, 120, 2), (600, 40, 3), (5, 0, 4)] {
             let (g, v) = graph(n, loops, seed);
             let fixed = BTreeSet::from([Key::<Se3>::new(b'x', 0).id()]);
@@ -361,7 +394,17 @@ mod tests {
                     }
                 }
             }
+            let (x, faer_x) = solve_on(1, &structure, &h);
+            let x_scale = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            for (a, b) in x.iter().zip(&faer_x) {
+                assert!((a - b).abs() <= 1e-10 * x_scale, "solve: {a} vs faer {b}");
+            }
             for threads in [2, 3, 4] {
+                let (y, _) = solve_on(threads, &structure, &h);
+                assert!(
+                    y.iter().zip(&x).all(|(a, b)| a.to_bits() == b.to_bits()),
+                    "n = {n}: the solve on {threads} threads differs from one thread's"
+                );
                 let (ours, _) = factor_on(threads, &structure, &h);
                 let ours = ours.expect("positive definite");
                 assert!(

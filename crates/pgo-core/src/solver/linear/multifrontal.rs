@@ -55,6 +55,11 @@ pub(crate) struct Multifrontal {
     /// among `p`'s frontal rows (its own columns first, then its pattern); concatenated as
     /// `layout.rows`, so `rel[layout.row_ptr[c]..layout.row_ptr[c + 1]]`.
     rel: Vec<usize>,
+    /// The same positions as runs `(first row, first position, length)` of consecutive rows
+    /// landing on consecutive positions (pose graphs' variables are blocks of 3 or 6 rows),
+    /// so the extend-add adds slices; supernode `c`'s at `runs[run_ptr[c]..run_ptr[c + 1]]`.
+    runs: Vec<(usize, usize, usize)>,
+    run_ptr: Vec<usize>,
     /// Start of each supernode's update matrix `U` (pattern × pattern, column-major) in the
     /// update arena. Updates whose lifetimes do not overlap share space (module docs of
     /// [`Schedule`]).
@@ -65,6 +70,16 @@ pub(crate) struct Multifrontal {
     /// The first entry of `A` of each supernode's columns, and `A`'s length at the end.
     a_ptr: Vec<usize>,
     schedule: Schedule,
+    /// Each supernode's place in its task's list (or in the top's).
+    place: Vec<usize>,
+    /// Each supernode's pattern as runs `(supernode t, first row within t, length)` of
+    /// consecutive rows of one ancestor, for the backward solve's gathers; supernode `s`'s
+    /// at `gather_runs[gather_ptr[s]..gather_ptr[s + 1]]`.
+    gather_runs: Vec<(usize, usize, usize)>,
+    gather_ptr: Vec<usize>,
+    /// Start of each supernode's update vector (one per pattern row) in the work space of
+    /// [`Self::solve_in_place`], and its length at the end.
+    w_ptr: Vec<usize>,
 }
 
 /// Which supernodes run where. `tasks` are disjoint unions of subtrees, each listed in
@@ -99,9 +114,15 @@ impl Multifrontal {
         let mut parent = vec![usize::MAX; ns];
         let mut children = vec![Vec::new(); ns];
         let mut rel = Vec::with_capacity(layout.rows.len());
+        let mut runs = Vec::new();
+        let mut run_ptr = vec![0];
         for c in 0..ns {
+            let start = rel.len();
             let pattern = layout.pattern(c);
-            let Some(&first) = pattern.first() else { continue };
+            let Some(&first) = pattern.first() else {
+                run_ptr.push(runs.len());
+                continue;
+            };
             let p = layout.supernode_of[first];
             if p <= c {
                 return None;
@@ -125,6 +146,16 @@ impl Multifrontal {
                 }
                 rel.push(pe - pb + k);
             }
+            // (Row 0 always starts a run: no run of an earlier supernode ends at row 0.)
+            for (i, &r) in rel[start..].iter().enumerate() {
+                match runs.last_mut() {
+                    Some((i0, r0, len)) if i > 0 && *i0 + *len == i && *r0 + *len == r => {
+                        *len += 1;
+                    }
+                    _ => runs.push((i, r, 1)),
+                }
+            }
+            run_ptr.push(runs.len());
         }
         let n = layout.supernode_of.len();
         if a_col_ptr.len() != n + 1 {
@@ -135,12 +166,27 @@ impl Multifrontal {
         for s in 0..ns {
             let (b, e) = (layout.begin[s], layout.begin[s + 1]);
             a_ptr.push(a_col_ptr[b]);
+            let pattern = layout.pattern(s);
+            let m = e - b + pattern.len();
             for j in b..e {
+                let column = layout.val_ptr[s] + (j - b) * m;
+                // Rows ascend in both A's column and the pattern: one merge walk.
+                let mut k = 0;
                 for &i in &a_row_idx[a_col_ptr[j]..a_col_ptr[j + 1]] {
                     if i < j {
                         return None;
                     }
-                    a_target.push(layout.position(i, j)?);
+                    if i < e {
+                        a_target.push(column + i - b);
+                        continue;
+                    }
+                    while k < pattern.len() && pattern[k] < i {
+                        k += 1;
+                    }
+                    if k == pattern.len() || pattern[k] != i {
+                        return None;
+                    }
+                    a_target.push(column + e - b + k);
                 }
             }
         }
@@ -154,13 +200,217 @@ impl Multifrontal {
             let len = plan_arena(nodes, &children, &sizes, base, &mut u_off);
             schedule.regions.push(base + len);
         }
-        Some(Self { layout, children, rel, u_off, a_target, a_ptr, schedule })
+        let mut place = vec![0; ns];
+        for nodes in schedule.tasks.iter().chain(std::iter::once(&schedule.top)) {
+            for (k, &s) in nodes.iter().enumerate() {
+                place[s] = k;
+            }
+        }
+        let mut gather_runs: Vec<(usize, usize, usize)> = Vec::new();
+        let mut gather_ptr = Vec::with_capacity(ns + 1);
+        gather_ptr.push(0);
+        for s in 0..ns {
+            let mut previous = usize::MAX;
+            for &r in layout.pattern(s) {
+                let t = layout.supernode_of[r];
+                let local = r - layout.begin[t];
+                match gather_runs.last_mut() {
+                    Some((rt, start, len))
+                        if previous != usize::MAX && *rt == t && *start + *len == local =>
+                    {
+                        *len += 1;
+                    }
+                    _ => gather_runs.push((t, local, 1)),
+                }
+                previous = r;
+            }
+            gather_ptr.push(gather_runs.len());
+        }
+        let mut w_ptr = Vec::with_capacity(ns + 1);
+        w_ptr.push(0);
+        for s in 0..ns {
+            w_ptr.push(w_ptr[s] + layout.pattern(s).len());
+        }
+        Some(Self {
+            layout,
+            children,
+            rel,
+            runs,
+            run_ptr,
+            u_off,
+            a_target,
+            a_ptr,
+            schedule,
+            place,
+            gather_runs,
+            gather_ptr,
+            w_ptr,
+        })
     }
 
     /// Number of subtree bundles run in parallel (0 when planned for one thread).
     #[cfg(test)]
     pub(crate) fn parallel_tasks(&self) -> usize {
         self.schedule.tasks.len()
+    }
+
+    /// Length of the work space [`Self::solve_in_place`] needs.
+    pub(crate) fn solve_work_len(&self) -> usize {
+        self.w_ptr[self.w_ptr.len() - 1]
+    }
+
+    /// Solves `L Lᵀ x = b` in place (`x` holds `b` on entry) with the factor `l_values` of
+    /// [`Self::factorize`], with the same schedule: the forward solve `L y = b` bottom-up,
+    /// each supernode adding its children's update vectors (in ascending child order, as the
+    /// factorisation adds their update matrices) and passing `−L₂₁ y_s` up; the backward solve
+    /// `Lᵀ x = y` top-down, each supernode gathering its ancestors' values. Sums are formed
+    /// in orders fixed by the tree, so the result does not depend on the thread count.
+    pub(crate) fn solve_in_place(&self, l_values: &[f64], x: &mut [f64], work: &mut [f64]) {
+        let lay = &self.layout;
+        let sched = &self.schedule;
+        let parallel = sched.tasks.len() > 1;
+        // Forward: per supernode its part of x and its update vector.
+        {
+            let mut xs = split_blocks(x, &lay.begin);
+            let mut ws = split_blocks(work, &self.w_ptr);
+            let mut take = |nodes: &[usize]| -> Vec<Step<'_>> {
+                nodes
+                    .iter()
+                    .map(|&s| Step {
+                        s,
+                        x: xs[s].take().unwrap_or_default(),
+                        w: ws[s].take().unwrap_or_default(),
+                    })
+                    .collect()
+            };
+            let mut tasks: Vec<Vec<Step<'_>>> = sched.tasks.iter().map(|n| take(n)).collect();
+            let mut top = take(&sched.top);
+            let forward = |steps: &mut Vec<Step<'_>>| {
+                for k in 0..steps.len() {
+                    let (done, rest) = steps.split_at_mut(k);
+                    self.forward_step(l_values, &mut rest[0], |c| done[self.place[c]].w);
+                }
+            };
+            if parallel {
+                tasks.par_iter_mut().for_each(forward);
+            } else {
+                tasks.iter_mut().for_each(forward);
+            }
+            // The top's children may be tasks' roots: look them up by supernode.
+            let mut roots: Vec<Option<&[f64]>> = vec![None; lay.n_supernodes()];
+            for step in tasks.iter().flatten() {
+                roots[step.s] = Some(&*step.w);
+            }
+            for k in 0..top.len() {
+                let (done, rest) = top.split_at_mut(k);
+                let step = &mut rest[0];
+                self.forward_step(l_values, step, |c| {
+                    roots[c].unwrap_or_else(|| done[self.place[c]].w)
+                });
+            }
+        }
+        // Backward: the top first (descending), then the tasks, each in reverse postorder.
+        let mut xs = split_blocks(x, &lay.begin);
+        let mut take = |nodes: &[usize]| -> Vec<(usize, &mut [f64])> {
+            nodes.iter().map(|&s| (s, xs[s].take().unwrap_or_default())).collect()
+        };
+        let mut tasks: Vec<Vec<(usize, &mut [f64])>> =
+            sched.tasks.iter().map(|n| take(n)).collect();
+        let mut top = take(&sched.top);
+        let mut gather = Vec::new();
+        for k in (0..top.len()).rev() {
+            let (rest, done) = top.split_at_mut(k + 1);
+            let (s, xs) = &mut rest[k];
+            self.backward_step(l_values, *s, xs, &mut gather, |t| &*done[self.place[t] - k - 1].1);
+        }
+        let top: Vec<Option<&[f64]>> = {
+            let mut by_node = vec![None; lay.n_supernodes()];
+            for (s, xs) in &top {
+                by_node[*s] = Some(&**xs);
+            }
+            by_node
+        };
+        let backward = |steps: &mut Vec<(usize, &mut [f64])>| {
+            let mut gather = Vec::new();
+            for k in (0..steps.len()).rev() {
+                let (rest, done) = steps.split_at_mut(k + 1);
+                let (s, xs) = &mut rest[k];
+                self.backward_step(l_values, *s, xs, &mut gather, |t| {
+                    top[t].unwrap_or_else(|| &*done[self.place[t] - k - 1].1)
+                });
+            }
+        };
+        if parallel {
+            tasks.par_iter_mut().for_each(backward);
+        } else {
+            tasks.iter_mut().for_each(backward);
+        }
+    }
+
+    /// One supernode of the forward solve: `y_s = L₁₁⁻¹ (b_s + Σ children's updates)`, and its
+    /// own update `w_s = Σ children's updates (pattern rows) − L₂₁ y_s`. `child(c)` is child
+    /// `c`'s update vector.
+    fn forward_step<'c>(
+        &self,
+        l_values: &[f64],
+        step: &mut Step<'_>,
+        child: impl Fn(usize) -> &'c [f64],
+    ) {
+        let lay = &self.layout;
+        let s = step.s;
+        let ncols = lay.begin[s + 1] - lay.begin[s];
+        let p = lay.pattern(s).len();
+        step.w.fill(0.0);
+        for &c in &self.children[s] {
+            let wc = child(c);
+            for &(i0, r0, len) in &self.runs[self.run_ptr[c]..self.run_ptr[c + 1]] {
+                // The part of the run on the supernode's own columns, then the rest.
+                let own = ncols.saturating_sub(r0).min(len);
+                add(&mut step.x[r0.min(ncols)..][..own], &wc[i0..i0 + own]);
+                if own < len {
+                    add(&mut step.w[r0 + own - ncols..][..len - own], &wc[i0 + own..i0 + len]);
+                }
+            }
+        }
+        // y_s = L₁₁⁻¹ x_s and w_s −= L₂₁ y_s, one pass over the block's columns (each
+        // contiguous: the diagonal entry, the rest of L₁₁'s column, then L₂₁'s).
+        let m = ncols + p;
+        let block = &l_values[lay.val_ptr[s]..lay.val_ptr[s + 1]];
+        for j in 0..ncols {
+            let col = &block[j * m..(j + 1) * m];
+            let yj = step.x[j] / col[j];
+            step.x[j] = yj;
+            axpy(&mut step.x[j + 1..], &col[j + 1..ncols], -yj);
+            axpy(step.w, &col[ncols..], -yj);
+        }
+    }
+
+    /// One supernode of the backward solve: `x_s = L₁₁⁻ᵀ (y_s − L₂₁ᵀ x_pattern)`, where
+    /// `ancestor(t)` is the solved part of `x` of supernode `t`.
+    fn backward_step<'c>(
+        &self,
+        l_values: &[f64],
+        s: usize,
+        xs: &mut [f64],
+        gather: &mut Vec<f64>,
+        ancestor: impl Fn(usize) -> &'c [f64],
+    ) {
+        let lay = &self.layout;
+        let ncols = lay.begin[s + 1] - lay.begin[s];
+        let pattern = lay.pattern(s);
+        gather.clear();
+        for &(t, start, len) in &self.gather_runs[self.gather_ptr[s]..self.gather_ptr[s + 1]] {
+            gather.extend_from_slice(&ancestor(t)[start..start + len]);
+        }
+        // x_j = (y_j − L₁₁[j+1.., j]ᵀ x_{j+1..} − L₂₁[.., j]ᵀ x_pattern) / L_jj, columns
+        // descending: one pass over the block.
+        let m = ncols + pattern.len();
+        let block = &l_values[lay.val_ptr[s]..lay.val_ptr[s + 1]];
+        for j in (0..ncols).rev() {
+            let col = &block[j * m..(j + 1) * m];
+            let v = xs[j] - dot(&col[j + 1..ncols], &xs[j + 1..]) - dot(&col[ncols..], gather);
+            xs[j] = v / col[j];
+        }
     }
 
     /// Length of the update arena [`Self::factorize`] needs.
@@ -256,22 +506,27 @@ impl Multifrontal {
             let off = self.u_off[s] - base;
             let (left, rest) = region.split_at_mut(off);
             let (u, right) = rest.split_at_mut(p * p);
-            // 1. F₁₁, F₂₁ from A; F₂₂ zero; the children's updates added.
+            // 1. F₁₁, F₂₁ from A and the children's updates' columns that land there.
             l.fill(0.0);
-            u.fill(0.0);
             for k in self.a_ptr[s]..self.a_ptr[s + 1] {
                 l[self.a_target[k] - val_base] = a_values[k];
             }
-            for &c in &self.children[s] {
+            let child_update = |c: usize| {
                 let pc = lay.pattern(c).len();
                 let at = self.u_off[c] - base;
-                let child = if at < off {
+                let child: &[f64] = if at < off {
                     &left[at..at + pc * pc]
                 } else {
                     &right[at - off - p * p..][..pc * pc]
                 };
                 let rel = &self.rel[lay.row_ptr[c]..lay.row_ptr[c + 1]];
-                extend_add(child, rel, ncols, m, l, u, p);
+                let runs = &self.runs[self.run_ptr[c]..self.run_ptr[c + 1]];
+                // Columns landing on the supernode's own columns come first.
+                (child, rel, runs, rel.partition_point(|&r| r < ncols))
+            };
+            for &c in &self.children[s] {
+                let (child, rel, runs, own) = child_update(c);
+                extend_add(child, rel, runs, 0..own, l, m, 0);
             }
             // 2. L₁₁ and L₂₁.
             let mut f = MatMut::from_column_major_slice_mut(l, m, ncols);
@@ -295,13 +550,13 @@ impl Multifrontal {
                 }
             }
             solve_lower_triangular_in_place(top.rb(), bottom.rb_mut().transpose_mut(), Par::Seq);
-            // 3. U = F₂₂ − L₂₁ L₂₁ᵀ (lower triangle).
+            // 3. U = −L₂₁ L₂₁ᵀ (lower triangle) plus the children's columns that land there.
             if p > 0 {
                 let l21: MatRef<'_, f64> = bottom.rb();
                 matmul(
-                    MatMut::from_column_major_slice_mut(u, p, p),
+                    MatMut::from_column_major_slice_mut(&mut *u, p, p),
                     BlockStructure::TriangularLower,
-                    Accum::Add,
+                    Accum::Replace,
                     l21,
                     BlockStructure::Rectangular,
                     l21.transpose(),
@@ -309,6 +564,10 @@ impl Multifrontal {
                     -1.0,
                     Par::Seq,
                 );
+                for &c in &self.children[s] {
+                    let (child, rel, runs, own) = child_update(c);
+                    extend_add(child, rel, runs, own..rel.len(), u, p, ncols);
+                }
             }
         }
         failure
@@ -321,6 +580,13 @@ fn min_option(a: Option<usize>, b: Option<usize>) -> Option<usize> {
         (Some(a), Some(b)) => Some(a.min(b)),
         (a, b) => a.or(b),
     }
+}
+
+/// A supernode of the forward solve: its part of `x` and its update vector.
+struct Step<'a> {
+    s: usize,
+    x: &'a mut [f64],
+    w: &'a mut [f64],
 }
 
 /// Supernodes to factorise, each with its block of the factor.
@@ -385,36 +651,34 @@ fn release(free: &mut Vec<(usize, usize)>, start: usize, len: usize) {
     }
 }
 
-/// Adds the lower triangle of the child update `u` (`p_c × p_c`, column-major), whose rows
-/// land at `rel` among the parent's `m` frontal rows, to the parent's front: columns before
-/// `ncols` go to its factor block `l` (`m × ncols`), the others to its update `u_parent`
-/// (`p × p`, rows and columns shifted by `ncols`).
+/// Adds the columns `columns` of the lower triangle of a child's update `u` (`p_c × p_c`,
+/// column-major), whose rows land at `rel` (as `runs`) among the parent's frontal rows, to
+/// `dst`, the part of the parent's front (leading dimension `ld`) whose row and column
+/// positions start at `shift`.
 fn extend_add(
     u: &[f64],
     rel: &[usize],
-    ncols: usize,
-    m: usize,
-    l: &mut [f64],
-    u_parent: &mut [f64],
-    p: usize,
+    runs: &[(usize, usize, usize)],
+    columns: std::ops::Range<usize>,
+    dst: &mut [f64],
+    ld: usize,
+    shift: usize,
 ) {
     let pc = rel.len();
-    for j in 0..pc {
+    for j in columns {
         let col = &u[j * pc..(j + 1) * pc];
-        let tj = rel[j];
-        if tj < ncols {
-            let dst = &mut l[tj * m..(tj + 1) * m];
-            for i in j..pc {
-                dst[rel[i]] += col[i];
-            }
-        } else {
-            let dst = &mut u_parent[(tj - ncols) * p..(tj - ncols + 1) * p];
-            for i in j..pc {
-                dst[rel[i] - ncols] += col[i];
+        let out = &mut dst[(rel[j] - shift) * ld..(rel[j] - shift + 1) * ld];
+        // Rows j.. of the column: the runs ending after j, the first one cut at j.
+        let first = runs.partition_point(|&(i0, _, len)| i0 + len <= j);
+        for &(i0, r0, len) in &runs[first..] {
+            let a = i0.max(j);
+            let target = r0 + (a - i0) - shift;
+            let n = i0 + len - a;
+            for (o, x) in out[target..target + n].iter_mut().zip(&col[a..a + n]) {
+                *o += x;
             }
         }
     }
-    debug_assert!(rel.iter().all(|&r| r < m));
 }
 
 /// Splits `values` at the offsets `ptr` (ascending, from 0 to `values.len()`) into one
@@ -543,4 +807,38 @@ fn postorder(root: usize, children: &[Vec<usize>], out: &mut Vec<usize>) {
             out.push(s);
         }
     }
+}
+
+/// `y += x`.
+fn add(y: &mut [f64], x: &[f64]) {
+    for (y, x) in y.iter_mut().zip(x) {
+        *y += x;
+    }
+}
+
+/// `y += a x`.
+fn axpy(y: &mut [f64], x: &[f64], a: f64) {
+    for (y, x) in y.iter_mut().zip(x) {
+        *y += a * x;
+    }
+}
+
+/// `xᵀ y` with four interleaved partial sums (so that it vectorises; the order is fixed, so
+/// the result is too).
+fn dot(x: &[f64], y: &[f64]) -> f64 {
+    let n = x.len().min(y.len());
+    let (x, y) = (&x[..n], &y[..n]);
+    let mut acc = [0.0; 4];
+    let (xc, xr) = x.split_at(n - n % 4);
+    let (yc, yr) = y.split_at(n - n % 4);
+    for (a, b) in xc.chunks_exact(4).zip(yc.chunks_exact(4)) {
+        for k in 0..4 {
+            acc[k] += a[k] * b[k];
+        }
+    }
+    let mut total = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for (a, b) in xr.iter().zip(yr) {
+        total += a * b;
+    }
+    total
 }
