@@ -33,6 +33,7 @@ use faer::linalg::matmul::triangular::{BlockStructure, matmul};
 use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
 use faer::reborrow::{Reborrow, ReborrowMut};
 use faer::{Accum, MatMut, MatRef, Par};
+use pulp::{Arch, Simd, WithSimd};
 use std::collections::HashSet;
 
 use rayon::prelude::*;
@@ -374,15 +375,8 @@ impl Multifrontal {
         }
         // y_s = L₁₁⁻¹ x_s and w_s −= L₂₁ y_s, one pass over the block's columns (each
         // contiguous: the diagonal entry, the rest of L₁₁'s column, then L₂₁'s).
-        let m = ncols + p;
         let block = &l_values[lay.val_ptr[s]..lay.val_ptr[s + 1]];
-        for j in 0..ncols {
-            let col = &block[j * m..(j + 1) * m];
-            let yj = step.x[j] / col[j];
-            step.x[j] = yj;
-            axpy(&mut step.x[j + 1..], &col[j + 1..ncols], -yj);
-            axpy(step.w, &col[ncols..], -yj);
-        }
+        Arch::new().dispatch(ForwardBlock { block, x: step.x, w: step.w, m: ncols + p });
     }
 
     /// One supernode of the backward solve: `x_s = L₁₁⁻ᵀ (y_s − L₂₁ᵀ x_pattern)`, where
@@ -404,13 +398,13 @@ impl Multifrontal {
         }
         // x_j = (y_j − L₁₁[j+1.., j]ᵀ x_{j+1..} − L₂₁[.., j]ᵀ x_pattern) / L_jj, columns
         // descending: one pass over the block.
-        let m = ncols + pattern.len();
         let block = &l_values[lay.val_ptr[s]..lay.val_ptr[s + 1]];
-        for j in (0..ncols).rev() {
-            let col = &block[j * m..(j + 1) * m];
-            let v = xs[j] - dot(&col[j + 1..ncols], &xs[j + 1..]) - dot(&col[ncols..], gather);
-            xs[j] = v / col[j];
-        }
+        Arch::new().dispatch(BackwardBlock {
+            block,
+            x: xs,
+            gathered: gather,
+            m: ncols + pattern.len(),
+        });
     }
 
     /// Length of the update arena [`Self::factorize`] needs.
@@ -664,19 +658,90 @@ fn extend_add(
     ld: usize,
     shift: usize,
 ) {
-    let pc = rel.len();
-    for j in columns {
-        let col = &u[j * pc..(j + 1) * pc];
-        let out = &mut dst[(rel[j] - shift) * ld..(rel[j] - shift + 1) * ld];
-        // Rows j.. of the column: the runs ending after j, the first one cut at j.
-        let first = runs.partition_point(|&(i0, _, len)| i0 + len <= j);
-        for &(i0, r0, len) in &runs[first..] {
-            let a = i0.max(j);
-            let target = r0 + (a - i0) - shift;
-            let n = i0 + len - a;
-            for (o, x) in out[target..target + n].iter_mut().zip(&col[a..a + n]) {
-                *o += x;
+    Arch::new().dispatch(ExtendAdd { u, rel, runs, columns, dst, ld, shift });
+}
+
+/// The kernel of [`extend_add`], compiled for the instruction sets `pulp` dispatches to.
+struct ExtendAdd<'a> {
+    u: &'a [f64],
+    rel: &'a [usize],
+    runs: &'a [(usize, usize, usize)],
+    columns: std::ops::Range<usize>,
+    dst: &'a mut [f64],
+    ld: usize,
+    shift: usize,
+}
+
+impl WithSimd for ExtendAdd<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, _simd: S) {
+        let Self { u, rel, runs, columns, dst, ld, shift } = self;
+        let pc = rel.len();
+        for j in columns {
+            let col = &u[j * pc..(j + 1) * pc];
+            let out = &mut dst[(rel[j] - shift) * ld..(rel[j] - shift + 1) * ld];
+            // Rows j.. of the column: the runs ending after j, the first one cut at j.
+            let first = runs.partition_point(|&(i0, _, len)| i0 + len <= j);
+            for &(i0, r0, len) in &runs[first..] {
+                let a = i0.max(j);
+                let target = r0 + (a - i0) - shift;
+                let n = i0 + len - a;
+                add(&mut out[target..target + n], &col[a..a + n]);
             }
+        }
+    }
+}
+
+/// One supernode's block of the forward solve: `y = L₁₁⁻¹ x` in place and `w −= L₂₁ y`, in
+/// one pass over the block's columns (each contiguous: the diagonal entry, the rest of
+/// `L₁₁`'s column, then `L₂₁`'s); `m` is the block's number of rows.
+struct ForwardBlock<'a> {
+    block: &'a [f64],
+    x: &'a mut [f64],
+    w: &'a mut [f64],
+    m: usize,
+}
+
+impl WithSimd for ForwardBlock<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, _simd: S) {
+        let Self { block, x, w, m } = self;
+        let ncols = x.len();
+        for j in 0..ncols {
+            let col = &block[j * m..(j + 1) * m];
+            let yj = x[j] / col[j];
+            x[j] = yj;
+            axpy(&mut x[j + 1..], &col[j + 1..ncols], -yj);
+            axpy(w, &col[ncols..], -yj);
+        }
+    }
+}
+
+/// One supernode's block of the backward solve: `x_j = (y_j − L₁₁[j+1.., j]ᵀ x_{j+1..} −
+/// L₂₁[.., j]ᵀ x_pattern) / L_jj` for the columns in descending order (`x` holds `y` on
+/// entry, `gathered` the pattern rows' solution).
+struct BackwardBlock<'a> {
+    block: &'a [f64],
+    x: &'a mut [f64],
+    gathered: &'a [f64],
+    m: usize,
+}
+
+impl WithSimd for BackwardBlock<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, _simd: S) {
+        let Self { block, x, gathered, m } = self;
+        let ncols = x.len();
+        for j in (0..ncols).rev() {
+            let col = &block[j * m..(j + 1) * m];
+            let v = x[j] - dot(&col[j + 1..ncols], &x[j + 1..]) - dot(&col[ncols..], gathered);
+            x[j] = v / col[j];
         }
     }
 }
@@ -810,6 +875,7 @@ fn postorder(root: usize, children: &[Vec<usize>], out: &mut Vec<usize>) {
 }
 
 /// `y += x`.
+#[inline(always)]
 fn add(y: &mut [f64], x: &[f64]) {
     for (y, x) in y.iter_mut().zip(x) {
         *y += x;
@@ -817,6 +883,7 @@ fn add(y: &mut [f64], x: &[f64]) {
 }
 
 /// `y += a x`.
+#[inline(always)]
 fn axpy(y: &mut [f64], x: &[f64], a: f64) {
     for (y, x) in y.iter_mut().zip(x) {
         *y += a * x;
@@ -825,6 +892,7 @@ fn axpy(y: &mut [f64], x: &[f64], a: f64) {
 
 /// `xᵀ y` with four interleaved partial sums (so that it vectorises; the order is fixed, so
 /// the result is too).
+#[inline(always)]
 fn dot(x: &[f64], y: &[f64]) -> f64 {
     let n = x.len().min(y.len());
     let (x, y) = (&x[..n], &y[..n]);
