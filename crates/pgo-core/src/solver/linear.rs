@@ -1,19 +1,17 @@
-//! Sparse Cholesky of the (damped) normal equations with faer: the symbolic factorisation is
-//! computed once per structure and reused for every numeric factorisation. The matrix arrives
-//! already in its fill-reducing order (module `structure`), lower triangle, which is what faer's
-//! supernodal factorisation reads without copying or permuting.
+//! Sparse Cholesky of the (damped) normal equations. faer computes the symbolic
+//! factorisation (supernodal) once per structure; the numeric factorisation and the solves are
+//! our multifrontal ones on faer's layout (module `multifrontal`), parallel over independent
+//! subtrees of the elimination tree and bit-identical whatever the thread count. The matrix
+//! arrives already in its fill-reducing order (module `structure`), lower triangle.
 //!
-//! Factorisation and solves run sequentially (`Par::Seq`). faer's parallel kernels (its `rayon`
-//! feature, `Par::rayon(n)`) were measured against this and dropped: faer's supernodal
-//! factorisation visits the supernodes one after another either way and only splits the dense
-//! kernels within one; those (matrix products, dense Cholesky, triangular solves with several
-//! right-hand sides) gave the same bits with 1 and 2 threads, but its matrix-vector products,
-//! which the solves use, do not (sphere2500's optimum then differs in the last bits, caught by
-//! `tests/datasets.rs`); and with two threads on the 2-core shared machine one factorisation of
-//! sphere2500 took 38–58 ms (fastest of 21, in five runs) against 22–27 ms sequential,
-//! parking-garage 5.7–6.2 against 3.6–3.8 ms, M3500 3.8 against 2.7 ms, and LM to GTSAM's
-//! optimum on sphere2500 0.30–0.31 s against 0.22–0.23 s (load average 2.5–3.8 from other
-//! work: there is no idle second core to win).
+//! faer's own numeric factorisation and solve remain as the fallback (for a layout the
+//! multifrontal code cannot use) and as the reference of the unit tests. Its parallel kernels
+//! (its `rayon` feature, `Par::rayon(n)`) were measured and dropped in an earlier session:
+//! faer's supernodal factorisation visits the supernodes one after another and only splits the
+//! dense kernels within one, which on pose graphs are small; with two threads one
+//! factorisation of sphere2500 took 38–58 ms against 22–27 ms sequential (load 2.5–3.8), and
+//! its matrix-vector products, which its solves use, did not give the same bits on 1 and 2
+//! threads.
 
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt::factor::{LltError, LltRegularization};
@@ -48,8 +46,15 @@ pub(crate) struct SparseCholesky {
 }
 
 impl SparseCholesky {
-    /// Symbolic analysis of the lower-triangular pattern of `structure`.
+    /// Symbolic analysis of the lower-triangular pattern of `structure`, with the parallel
+    /// schedule planned for the current rayon pool.
     pub(crate) fn new(structure: &Structure) -> Result<Self, PgoError> {
+        Self::with_threads(structure, rayon::current_num_threads())
+    }
+
+    /// As [`Self::new`], with the schedule planned for `threads` threads (1: everything on
+    /// the calling thread). The results are the same bits for every `threads`.
+    pub(crate) fn with_threads(structure: &Structure, threads: usize) -> Result<Self, PgoError> {
         let n = structure.n;
         let pattern = SymbolicSparseColMat::new_checked(
             n,
@@ -92,12 +97,8 @@ impl SparseCholesky {
             arena: Vec::new(),
             solve_work: Vec::new(),
         };
-        solver.multifrontal = Multifrontal::new(
-            solver.layout()?,
-            &structure.col_ptr,
-            &structure.row_idx,
-            rayon::current_num_threads(),
-        );
+        solver.multifrontal =
+            Multifrontal::new(solver.layout()?, &structure.col_ptr, &structure.row_idx, threads);
         if let Some(mf) = &solver.multifrontal {
             solver.arena = vec![0.0; mf.arena_len()];
             solver.solve_work = vec![0.0; mf.solve_work_len()];
@@ -323,6 +324,30 @@ mod tests {
         (g, v)
     }
 
+    /// Poses on a `k × k` grid with edges to their right and lower neighbours.
+    fn grid(k: usize) -> (FactorGraph, Values) {
+        let key = |i: usize, j: usize| Key::<Se3>::new(b'x', (i * k + j) as u32);
+        let pose = |i: usize, j: usize| {
+            let t = Vector6::new(0.01 * i as f64, -0.02 * j as f64, 0.03, i as f64, j as f64, 0.0);
+            Se3::exp(&t)
+        };
+        let info = NoiseModel::from_information(DMatrix::identity(6, 6) * 20.0).unwrap();
+        let mut g = FactorGraph::new();
+        let mut v = Values::new();
+        for i in 0..k {
+            for j in 0..k {
+                v.insert(key(i, j), pose(i, j).compose(&Se3::exp(&Vector6::repeat(0.01)))).unwrap();
+                for (a, b) in [(i + 1, j), (i, j + 1)] {
+                    if a < k && b < k {
+                        let z = pose(i, j).between(&pose(a, b));
+                        g.add(BetweenFactor::new(key(i, j), key(a, b), z, info.clone()).unwrap());
+                    }
+                }
+            }
+        }
+        (g, v)
+    }
+
     /// Factorises `values` on `threads` threads (the schedule is planned for that many).
     fn factor_on(
         threads: usize,
@@ -365,8 +390,11 @@ mod tests {
 
     #[test]
     fn multifrontal_factor_and_solve_match_faers_and_not_the_thread_count() {
-        for (n, loops, seed) in [(40, 10, 1), (300, 120, 2), (600, 40, 3), (5, 0, 4)] {
-            let (g, v) = graph(n, loops, seed);
+        let cases = [(40, 10, 1), (300, 120, 2), (600, 40, 3), (5, 0, 4), (0, 0, 0)];
+        for (n, loops, seed) in cases {
+            // The last case: a 24 × 24 grid, whose top separators are large enough for the
+            // dense kernels to run on several threads.
+            let (g, v) = if n == 0 { grid(24) } else { graph(n, loops, seed) };
             let fixed = BTreeSet::from([Key::<Se3>::new(b'x', 0).id()]);
             let (structure, h) = hessian_at(&g, &v, &fixed, &OptimizerOptions::default()).unwrap();
             let (reference, faer) = factor_on(1, &structure, &h);
