@@ -921,14 +921,40 @@ const MAX_STACK_DIM: usize = 16;
 /// demand).
 const MAX_RESIDUAL: usize = 16;
 
-/// `‖W r‖²` for the upper-triangular `W` of a noise model, without allocating.
+/// `‖W r‖²` for the upper-triangular `W` of a noise model, without allocating. Residuals of
+/// dimension 3 and 6 (the poses' and points' factors) take a fixed-size copy of the same loop,
+/// which the compiler unrolls: the same sums in the same order, so the same bits.
 fn whitened_squared_norm(w: &DMatrix<f64>, r: &[f64]) -> f64 {
+    let ws = w.as_slice();
+    match r.len() {
+        3 => whitened_squared_norm_fixed::<3>(ws.as_chunks().0, &r.as_chunks().0[0]),
+        6 => whitened_squared_norm_fixed::<6>(ws.as_chunks().0, &r.as_chunks().0[0]),
+        _ => whitened_squared_norm_general(ws, r),
+    }
+}
+
+/// [`whitened_squared_norm`] for any dimension (`w`: `W` column-major, `m × m`).
+fn whitened_squared_norm_general(w: &[f64], r: &[f64]) -> f64 {
     let m = r.len();
     let mut total = 0.0;
     for i in 0..m {
         let mut acc = 0.0;
         for k in i..m {
-            acc += w[(i, k)] * r[k];
+            acc += w[k * m + i] * r[k];
+        }
+        total += acc * acc;
+    }
+    total
+}
+
+/// [`whitened_squared_norm`] for dimension `M` (`w`: the columns of `W`).
+fn whitened_squared_norm_fixed<const M: usize>(w: &[[f64; M]], r: &[f64; M]) -> f64 {
+    let w: &[[f64; M]; M] = w.try_into().expect("W is M × M");
+    let mut total = 0.0;
+    for i in 0..M {
+        let mut acc = 0.0;
+        for k in i..M {
+            acc += w[k][i] * r[k];
         }
         total += acc * acc;
     }
@@ -967,13 +993,37 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// Replaces each column `x` of the column-major `m × n` array `data` by `scale · W x`, for the
 /// upper-triangular `W` of a noise model (its [`slam_core::graph::NoiseModel`] invariant), in
 /// place: row `i` of `W x` reads only rows `k ≥ i` of `x`, which are not yet overwritten.
+/// Residuals of dimension 3 and 6 take a fixed-size copy of the loop (same sums, same order).
 fn whiten_columns(w: &DMatrix<f64>, data: &mut [f64], m: usize, scale: f64) {
-    let w = w.as_slice();
+    let ws = w.as_slice();
+    match m {
+        3 => whiten_columns_fixed::<3>(ws.as_chunks().0, data.as_chunks_mut().0, scale),
+        6 => whiten_columns_fixed::<6>(ws.as_chunks().0, data.as_chunks_mut().0, scale),
+        _ => whiten_columns_general(ws, data, m, scale),
+    }
+}
+
+/// [`whiten_columns`] for any `m` (`w`: `W` column-major).
+fn whiten_columns_general(w: &[f64], data: &mut [f64], m: usize, scale: f64) {
     for col in data.chunks_exact_mut(m) {
         for i in 0..m {
             let mut acc = 0.0;
             for k in i..m {
                 acc += w[k * m + i] * col[k];
+            }
+            col[i] = acc * scale;
+        }
+    }
+}
+
+/// [`whiten_columns`] for `m = M` (`w`: the columns of `W`; `data`: the columns to whiten).
+fn whiten_columns_fixed<const M: usize>(w: &[[f64; M]], data: &mut [[f64; M]], scale: f64) {
+    let w: &[[f64; M]; M] = w.try_into().expect("W is M × M");
+    for col in data {
+        for i in 0..M {
+            let mut acc = 0.0;
+            for k in i..M {
+                acc += w[k][i] * col[k];
             }
             col[i] = acc * scale;
         }
@@ -1095,6 +1145,63 @@ fn evaluate_into(
                 rest = b;
             }
             f.evaluate(values, r, Some(&mut views))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A seeded generator of values in `[-1, 1)` (SplitMix64), for reproducible random inputs.
+    pub(super) struct Random(u64);
+
+    impl Random {
+        pub(super) fn new(seed: u64) -> Self {
+            Self(seed)
+        }
+        pub(super) fn next(&mut self) -> f64 {
+            self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            z ^= z >> 31;
+            (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+        }
+        /// A random upper-triangular `m × m` matrix with a positive diagonal.
+        pub(super) fn upper(&mut self, m: usize) -> DMatrix<f64> {
+            DMatrix::from_fn(m, m, |i, k| match i.cmp(&k) {
+                std::cmp::Ordering::Less => self.next(),
+                std::cmp::Ordering::Equal => 1.5 + self.next(),
+                std::cmp::Ordering::Greater => 0.0,
+            })
+        }
+    }
+
+    /// The fixed-size whitening kernels give the general loop's bits.
+    #[test]
+    fn fixed_size_whitening_matches_the_general_loop() {
+        let mut rng = Random::new(7);
+        for m in [3, 6] {
+            for _ in 0..50 {
+                let w = rng.upper(m);
+                let cols = 1 + (rng.next().abs() * 12.0) as usize;
+                let data: Vec<f64> = (0..m * cols).map(|_| 10.0 * rng.next()).collect();
+                let scale = 0.5 + rng.next().abs();
+                let (mut fast, mut general) = (data.clone(), data.clone());
+                whiten_columns(&w, &mut fast, m, scale);
+                whiten_columns_general(w.as_slice(), &mut general, m, scale);
+                assert_eq!(fast, general, "m = {m}");
+                let direct = &w * DMatrix::from_column_slice(m, cols, &data) * scale;
+                for (a, b) in fast.iter().zip(direct.iter()) {
+                    assert!((a - b).abs() <= 1e-12 * (1.0 + b.abs()), "m = {m}: {a} against {b}");
+                }
+                let r = &data[..m];
+                let s = whitened_squared_norm(&w, r);
+                assert_eq!(s.to_bits(), whitened_squared_norm_general(w.as_slice(), r).to_bits());
+                let direct = (&w * DVector::from_column_slice(r)).norm_squared();
+                assert!((s - direct).abs() <= 1e-12 * direct, "m = {m}: {s} against {direct}");
+            }
         }
     }
 }
