@@ -196,6 +196,34 @@ impl LieGroup<6> for Se3 {
         let jinv = So3::left_jacobian_inverse(&w);
         lower_block(&jinv, &(-jinv * se3_q(&w, &v) * jinv))
     }
+
+    /// The trait's formula, `(e, −J_r⁻¹(e) · Ad(d⁻¹), J_r⁻¹(e))` with `d = self⁻¹ · other`,
+    /// `e = Log(d)`, computed with less work (this is the between factor's linearisation):
+    /// `J_l⁻¹(ω)` of the logarithm also gives `J_r⁻¹(e)`'s diagonal blocks, as
+    /// `J_l⁻¹(−ω) = J_l⁻¹(ω)ᵀ` exactly (the same entries, so `J_r⁻¹(e)` has the bits of
+    /// [`LieGroup::right_jacobian_inverse`]), and `J_r⁻¹(e) · Ad(d⁻¹)`, both block lower
+    /// triangular `[[A, 0], [B, A]]`, is multiplied block by block (three 3×3 products instead
+    /// of a 6×6 one; equal to the full product up to rounding).
+    fn log_between_with_jacobians(
+        &self,
+        other: &Self,
+    ) -> (Vector6<f64>, Matrix6<f64>, Matrix6<f64>) {
+        let d = self.between(other);
+        let w = d.rotation.log();
+        let jl_inv = So3::left_jacobian_inverse(&w);
+        let v = jl_inv * d.translation;
+        let e = Vector6::new(w.x, w.y, w.z, v.x, v.y, v.z);
+        // J_r⁻¹(e) = J_l⁻¹(−e) = [[A, 0], [B, A]] (see `left_jacobian_inverse`).
+        let a = jl_inv.transpose();
+        let b = -a * se3_q(&-w, &-v) * a;
+        // Ad(d⁻¹) = [[Rᵀ, 0], [u^ Rᵀ, Rᵀ]] with d⁻¹ = (Rᵀ, u).
+        let d_inv = d.inverse();
+        let rt = d_inv.rotation.matrix();
+        let ad_lower = hat(&d_inv.translation) * rt;
+        let a_rt = a * rt;
+        let j_self = -lower_block(&a_rt, &(b * rt + a * ad_lower));
+        (e, j_self, lower_block(&a, &b))
+    }
 }
 
 impl core::ops::Mul for Se3 {
@@ -209,5 +237,37 @@ impl core::ops::Mul<Point3<f64>> for Se3 {
     type Output = Point3<f64>;
     fn mul(self, rhs: Point3<f64>) -> Point3<f64> {
         self.transform_point(&rhs)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The specialised `log_between_with_jacobians` against the trait's formula: `J_r⁻¹(e)`
+    /// bit for bit, the block-wise product to rounding, on a seeded spread of relative poses
+    /// (small angles, where the series are used, up to near π).
+    #[test]
+    fn log_between_with_jacobians_matches_the_generic_formula() {
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+        };
+        for k in 0..200 {
+            let scale = [1e-9, 1e-3, 0.3, 1.0, 1.8][k % 5];
+            let mut xi = || Vector6::from_fn(|i, _| next() * if i < 3 { scale } else { 4.0 });
+            let a = Se3::exp(&xi());
+            let b = a.compose(&Se3::exp(&xi()));
+            let (e, j_self, j_other) = a.log_between_with_jacobians(&b);
+            let d = a.between(&b);
+            assert_eq!(e, d.log());
+            assert_eq!(j_other, Se3::right_jacobian_inverse(&e));
+            let generic = -(j_other * d.inverse().adjoint());
+            let err = (j_self - generic).amax();
+            assert!(err <= 1e-13 * (1.0 + generic.amax()), "{k}: {err}");
+        }
     }
 }
