@@ -212,25 +212,53 @@ pub struct Optimizer {
     pub fixed: BTreeSet<KeyId>,
 }
 
-/// Per-factor linearisation buffers (whitened and robust-weighted), allocated once.
-struct FactorBuffers {
-    /// The residual (`m` entries).
-    residual: Vec<f64>,
-    /// The Jacobian blocks of all key slots side by side: `m × Σ dims`, column-major.
-    jacobian: Vec<f64>,
-    /// Tangent dimension of each key slot.
-    dims: Vec<usize>,
-    /// Where each slot's block starts in `jacobian` (one more entry: the end).
-    starts: Vec<usize>,
-    /// `½ ρ(s)` at the linearisation point.
-    cost: f64,
+/// Where one factor's linearisation (whitened and robust-weighted) lives in
+/// [`Engine::data`]: the residual (`m` entries), then the Jacobian blocks of all key slots
+/// side by side (`m × Σ dims`, column-major). All factors' ranges follow one another in factor
+/// order, allocated once.
+struct FactorLayout {
+    /// Start of the factor's range.
+    offset: usize,
+    /// Residual dimension.
+    m: usize,
+    /// Length of the factor's range.
+    len: usize,
+    /// The factor's key slots in [`Structure::slot_dims`].
+    slots: std::ops::Range<usize>,
 }
 
-impl FactorBuffers {
-    /// The whitened Jacobian block of key slot `slot` (`m × dims[slot]`, column-major).
-    fn block(&self, slot: usize) -> &[f64] {
-        &self.jacobian[self.starts[slot]..self.starts[slot + 1]]
-    }
+/// One product `J_aᵀ J_b` of a factor's whitened blocks, resolved to positions in
+/// [`Engine::data`] (from a [`structure::BlockTarget`]), so that the assembly reads one flat
+/// list per block column.
+#[derive(Clone, Copy, Debug)]
+struct ProductPlan {
+    /// Position of `J_a` (the block's rows), `m × da`.
+    a: usize,
+    /// Position of `J_b` (the block's columns), `m × db`.
+    b: usize,
+    /// Residual dimension.
+    m: usize,
+    /// Columns of `J_a`.
+    da: usize,
+    /// Columns of `J_b`.
+    db: usize,
+    /// A diagonal block: only its lower triangle is stored.
+    diagonal: bool,
+    /// Offset into [`Structure::col_starts`] ([`structure::BlockTarget::start`]).
+    start: usize,
+}
+
+/// One gradient term `J_bᵀ r` resolved to positions in [`Engine::data`].
+#[derive(Clone, Copy, Debug)]
+struct GradientPlan {
+    /// Position of the residual (`m` entries).
+    r: usize,
+    /// Position of `J_b`, `m × d`.
+    b: usize,
+    /// Residual dimension.
+    m: usize,
+    /// Columns of `J_b`.
+    d: usize,
 }
 
 impl Optimizer {
@@ -286,7 +314,7 @@ impl Optimizer {
         }
         let mut solver = SparseCholesky::new(&structure)?;
         let analysis_s = start.elapsed().as_secs_f64();
-        let mut engine = Engine::new(graph, values, &structure, &self.options)?;
+        let mut engine = Engine::new(graph, &structure, &self.options);
         let initial_cost = engine.cost(values)?;
         if !initial_cost.is_finite() {
             return Err(PgoError::NonFiniteInitialCost(initial_cost));
@@ -349,7 +377,7 @@ pub(crate) fn hessian_at(
         return Err(PgoError::NothingToOptimize);
     }
     let hessian = {
-        let mut engine = Engine::new(graph, values, &structure, options)?;
+        let mut engine = Engine::new(graph, &structure, options);
         engine.linearize(values)?;
         std::mem::take(&mut engine.hessian)
     };
@@ -384,7 +412,16 @@ struct Engine<'a> {
     graph: &'a FactorGraph,
     structure: &'a Structure,
     options: &'a OptimizerOptions,
-    buffers: Vec<FactorBuffers>,
+    /// Every factor's whitened residual and Jacobian blocks ([`FactorLayout`]).
+    data: Vec<f64>,
+    /// Per factor: its range of `data`.
+    layouts: Vec<FactorLayout>,
+    /// Per factor: `½ ρ(s)` at the last linearisation point.
+    linearized_costs: Vec<f64>,
+    /// [`Structure::targets`] resolved to positions in `data` (same order).
+    products: Vec<ProductPlan>,
+    /// [`Structure::gradients`] resolved to positions in `data` (same order).
+    gradients: Vec<GradientPlan>,
     /// Lower triangle of `H` (undamped).
     hessian: Vec<f64>,
     /// `g = Σ w JᵀΩr`.
@@ -401,38 +438,66 @@ struct Engine<'a> {
 impl<'a> Engine<'a> {
     fn new(
         graph: &'a FactorGraph,
-        values: &Values,
         structure: &'a Structure,
         options: &'a OptimizerOptions,
-    ) -> Result<Self, PgoError> {
-        let mut buffers = Vec::with_capacity(graph.len());
-        for f in graph.factors() {
+    ) -> Self {
+        // The dimensions come from the structure analysis, which looked every key up once.
+        let mut layouts = Vec::with_capacity(graph.len());
+        let mut block_starts = Vec::with_capacity(structure.slot_dims.len());
+        let mut offset = 0;
+        for (fi, f) in graph.factors().iter().enumerate() {
             let m = f.residual_dim();
-            let dims: Vec<usize> =
-                f.keys().iter().map(|k| values.dim(*k)).collect::<Result<_, _>>()?;
-            let mut starts = vec![0; dims.len() + 1];
-            for (i, d) in dims.iter().enumerate() {
-                starts[i + 1] = starts[i] + m * d;
+            let slots = structure.slot_ptr[fi]..structure.slot_ptr[fi + 1];
+            let start = offset;
+            offset += m;
+            for &d in &structure.slot_dims[slots.clone()] {
+                block_starts.push(offset);
+                offset += m * d;
             }
-            buffers.push(FactorBuffers {
-                residual: vec![0.0; m],
-                jacobian: vec![0.0; starts[dims.len()]],
-                dims,
-                starts,
-                cost: 0.0,
-            });
+            layouts.push(FactorLayout { offset: start, m, len: offset - start, slots });
         }
-        Ok(Self {
+        let slot_dims = &structure.slot_dims;
+        let products = structure
+            .targets
+            .iter()
+            .map(|t| {
+                let l = &layouts[t.factor];
+                let (p, q) = (l.slots.start + t.row_slot, l.slots.start + t.col_slot);
+                ProductPlan {
+                    a: block_starts[p],
+                    b: block_starts[q],
+                    m: l.m,
+                    da: slot_dims[p],
+                    db: slot_dims[q],
+                    diagonal: t.diagonal,
+                    start: t.start,
+                }
+            })
+            .collect();
+        let gradients = structure
+            .gradients
+            .iter()
+            .map(|&(fi, slot)| {
+                let l = &layouts[fi];
+                let k = l.slots.start + slot;
+                GradientPlan { r: l.offset, b: block_starts[k], m: l.m, d: slot_dims[k] }
+            })
+            .collect();
+        Self {
             graph,
             structure,
             options,
-            buffers,
+            data: vec![0.0; offset],
+            layouts,
+            linearized_costs: vec![0.0; graph.len()],
+            products,
+            gradients,
             hessian: vec![0.0; structure.nnz()],
             gradient: vec![0.0; structure.n],
             damped: vec![0.0; structure.nnz()],
             costs: vec![0.0; graph.len()],
             fresh: false,
-        })
+        }
     }
 
     /// `½ Σ ρ(rᵀΩr)` at `values`; per-factor terms are computed in parallel and summed in
@@ -468,18 +533,34 @@ impl<'a> Engine<'a> {
     fn linearize(&mut self, values: &Values) -> Result<f64, PgoError> {
         let factors = self.graph.factors();
         let s = self.structure;
-        // Phase 1, per factor: whitened residual and Jacobians.
+        // Phase 1, per factor: whitened residual and Jacobians, each into its own range.
+        let mut parts: Vec<&mut [f64]> = Vec::with_capacity(factors.len());
+        let mut rest = &mut self.data[..];
+        for l in &self.layouts {
+            let (part, r) = rest.split_at_mut(l.len);
+            parts.push(part);
+            rest = r;
+        }
+        let layouts = &self.layouts;
+        let one = |((f, l), (part, cost)): (
+            (&Box<dyn slam_core::Factor>, &FactorLayout),
+            (&mut &mut [f64], &mut f64),
+        )| {
+            linearize_one(f.as_ref(), values, l.m, &s.slot_dims[l.slots.clone()], part, cost)
+        };
         let failure = if self.options.parallel {
             factors
                 .par_iter()
-                .zip(self.buffers.par_iter_mut())
-                .map(|(f, buf)| linearize_one(f.as_ref(), values, buf))
+                .zip(layouts.par_iter())
+                .zip(parts.par_iter_mut().zip(self.linearized_costs.par_iter_mut()))
+                .map(one)
                 .find_first(Result::is_err)
         } else {
             factors
                 .iter()
-                .zip(self.buffers.iter_mut())
-                .map(|(f, buf)| linearize_one(f.as_ref(), values, buf))
+                .zip(layouts.iter())
+                .zip(parts.iter_mut().zip(self.linearized_costs.iter_mut()))
+                .map(one)
                 .find(Result::is_err)
         };
         if let Some(Err(e)) = failure {
@@ -498,9 +579,11 @@ impl<'a> Engine<'a> {
             h_rest = hr;
             g_rest = gr;
         }
-        let buffers = &self.buffers;
+        let (data, products, gradients) = (&self.data, &self.products, &self.gradients);
         let assemble = |(h, g, col): &mut (&mut [f64], &mut [f64], &structure::Column)| {
-            assemble_column(s, buffers, col, h, g)
+            let origin = col.values.start;
+            let (p, q) = (&products[col.targets.clone()], &gradients[col.gradient.clone()]);
+            assemble_column(data, &s.col_starts, origin, p, q, h, g)
         };
         if self.options.parallel {
             work.par_iter_mut().for_each(assemble);
@@ -508,7 +591,7 @@ impl<'a> Engine<'a> {
             work.iter_mut().for_each(assemble);
         }
         self.fresh = true;
-        Ok(self.buffers.iter().map(|b| b.cost).sum())
+        Ok(self.linearized_costs.iter().sum())
     }
 
     fn gradient_norm(&self) -> f64 {
@@ -1030,82 +1113,101 @@ fn whiten_columns_fixed<const M: usize>(w: &[[f64; M]], data: &mut [[f64; M]], s
     }
 }
 
-/// Evaluates one factor with Jacobians into `buf`, whitened by `W` and scaled by `√w` of the
-/// robust kernel, and records its cost `½ ρ(s)`. Allocates nothing for factors of up to three
-/// keys.
+/// Evaluates one factor (residual dimension `m`, key slots of dimensions `dims`) with
+/// Jacobians into `data` (its range, laid out as [`FactorLayout`] says), whitened by `W` and
+/// scaled by `√w` of the robust kernel, and records its cost `½ ρ(s)`. Allocates nothing for
+/// factors of up to three keys.
 fn linearize_one(
     f: &dyn slam_core::Factor,
     values: &Values,
-    buf: &mut FactorBuffers,
+    m: usize,
+    dims: &[usize],
+    data: &mut [f64],
+    cost: &mut f64,
 ) -> Result<(), FactorError> {
-    let m = buf.residual.len();
-    evaluate_into(f, values, &mut buf.residual, &mut buf.jacobian, &buf.dims)?;
+    let (residual, jacobian) = data.split_at_mut(m);
+    evaluate_into(f, values, residual, jacobian, dims)?;
     let w = f.noise_model().sqrt_information();
-    whiten_columns(w, &mut buf.residual, m, 1.0);
-    let s = dot(&buf.residual, &buf.residual);
+    whiten_columns(w, residual, m, 1.0);
+    let s = dot(residual, residual);
     if !s.is_finite() {
         return Err(FactorError::NonFinite { keys: f.keys().to_vec() });
     }
     let kernel = f.robust_kernel();
-    buf.cost = 0.5 * kernel.rho(s);
+    *cost = 0.5 * kernel.rho(s);
     let scale = if kernel.is_none() { 1.0 } else { kernel.weight(s).sqrt() };
     if scale != 1.0 {
-        buf.residual.iter_mut().for_each(|r| *r *= scale);
+        residual.iter_mut().for_each(|r| *r *= scale);
     }
-    whiten_columns(w, &mut buf.jacobian, m, scale);
+    whiten_columns(w, jacobian, m, scale);
     Ok(())
 }
 
-/// Fills one block column of `H` (`h`: its value range) and its gradient segment `g` from
-/// the linearised factors: `Σ J_aᵀ J_b` over the column's targets and `Σ J_bᵀ r` over its
-/// factors, each sum in factor order.
+/// Fills one block column of `H` (`h`: its value range, which starts at `origin` in the value
+/// array) and its gradient segment `g` from the linearised factors in `data`: `Σ J_aᵀ J_b`
+/// over the column's `products` and `Σ J_bᵀ r` over its `gradients`, each sum in factor order.
 fn assemble_column(
-    s: &Structure,
-    buffers: &[FactorBuffers],
-    col: &structure::Column,
+    data: &[f64],
+    col_starts: &[usize],
+    origin: usize,
+    products: &[ProductPlan],
+    gradients: &[GradientPlan],
     h: &mut [f64],
     g: &mut [f64],
 ) {
     h.fill(0.0);
     g.fill(0.0);
-    let origin = col.values.start;
-    for &(fi, ti) in &col.targets {
-        let t = &s.targets[fi][ti];
-        let buf = &buffers[fi];
-        let (a, b) = (buf.block(t.row_slot), buf.block(t.col_slot));
-        let bases = s.col_starts[t.start..].iter().map(|c| c - origin);
+    for p in products {
+        let a = &data[p.a..p.a + p.m * p.da];
+        let b = &data[p.b..p.b + p.m * p.db];
+        let bases = &col_starts[p.start..p.start + p.db];
         // The common residual sizes with fixed-length dot products (unrolled), the same sums
         // in the same order as the general case.
-        match buf.residual.len() {
-            3 => add_products(h, bases, a.as_chunks::<3>().0, b.as_chunks::<3>().0, t.diagonal),
-            6 => add_products(h, bases, a.as_chunks::<6>().0, b.as_chunks::<6>().0, t.diagonal),
-            m => add_products(h, bases, a.chunks_exact(m), b.chunks_exact(m), t.diagonal),
+        match p.m {
+            3 => add_products(
+                h,
+                bases,
+                origin,
+                a.as_chunks::<3>().0,
+                b.as_chunks::<3>().0,
+                p.diagonal,
+            ),
+            6 => add_products(
+                h,
+                bases,
+                origin,
+                a.as_chunks::<6>().0,
+                b.as_chunks::<6>().0,
+                p.diagonal,
+            ),
+            m => add_products(h, bases, origin, a.chunks_exact(m), b.chunks_exact(m), p.diagonal),
         }
     }
-    for &(fi, slot) in &col.gradient {
-        let buf = &buffers[fi];
-        let m = buf.residual.len();
-        for (out, c) in g.iter_mut().zip(buf.block(slot).chunks_exact(m)) {
-            *out += dot(c, &buf.residual);
+    for q in gradients {
+        let r = &data[q.r..q.r + q.m];
+        let b = &data[q.b..q.b + q.m * q.d];
+        for (out, c) in g.iter_mut().zip(b.chunks_exact(q.m)) {
+            *out += dot(c, r);
         }
     }
 }
 
 /// Adds the products `J_aᵀ J_b` of one factor's blocks (`a`, `b`: their columns) to the block
-/// of `H` whose CSC columns start at `bases` (relative to the assembled range `h`): column `j`
-/// of `b` against the columns of `a` from the first one on (from the `j`-th for a diagonal
-/// block, whose upper triangle is not stored).
+/// of `H` whose CSC columns start at `bases` (positions in the value array, of which `h` is the
+/// range from `origin` on): column `j` of `b` against the columns of `a` from the first one on
+/// (from the `j`-th for a diagonal block, whose upper triangle is not stored).
 fn add_products<C: AsRef<[f64]>>(
     h: &mut [f64],
-    bases: impl Iterator<Item = usize>,
+    bases: &[usize],
+    origin: usize,
     a: impl IntoIterator<Item = C, IntoIter: Clone>,
     b: impl IntoIterator<Item = C>,
     diagonal: bool,
 ) {
     let a = a.into_iter();
-    for ((j, bj), base) in b.into_iter().enumerate().zip(bases) {
+    for ((j, bj), &base) in b.into_iter().enumerate().zip(bases) {
         let first = if diagonal { j } else { 0 };
-        for (out, ai) in h[base..].iter_mut().zip(a.clone().skip(first)) {
+        for (out, ai) in h[base - origin..].iter_mut().zip(a.clone().skip(first)) {
             *out += dot(ai.as_ref(), bj.as_ref());
         }
     }

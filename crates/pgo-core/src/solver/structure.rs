@@ -9,6 +9,7 @@
 //! Computed once per graph structure; every iteration only refills values.
 
 use std::collections::BTreeSet;
+use std::ops::Range;
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::sparse::SymbolicSparseColMatRef;
@@ -20,6 +21,8 @@ use crate::error::PgoError;
 /// One product `J_pᵀ J_q` of a factor's Jacobian blocks and where it goes in `H`.
 #[derive(Clone, Debug)]
 pub(crate) struct BlockTarget {
+    /// The factor.
+    pub(crate) factor: usize,
     /// Slot (index into the factor's keys) of the block's rows.
     pub(crate) row_slot: usize,
     /// Slot of the block's columns.
@@ -41,11 +44,11 @@ pub(crate) struct Column {
     /// The free variable.
     pub(crate) var: usize,
     /// Its range in the value array of `H` (contiguous: the CSC columns of the variable).
-    pub(crate) values: std::ops::Range<usize>,
-    /// `(factor, index into that factor's targets)` of the blocks in this column.
-    pub(crate) targets: Vec<(usize, usize)>,
-    /// `(factor, key slot)` of the factors on this variable.
-    pub(crate) gradient: Vec<(usize, usize)>,
+    pub(crate) values: Range<usize>,
+    /// Its range in [`Structure::targets`]: the blocks in this column.
+    pub(crate) targets: Range<usize>,
+    /// Its range in [`Structure::gradients`]: the factors on this variable.
+    pub(crate) gradient: Range<usize>,
 }
 
 /// The structure of the normal equations of one graph with one set of fixed variables.
@@ -64,65 +67,161 @@ pub(crate) struct Structure {
     pub(crate) col_ptr: Vec<usize>,
     /// CSC row indices (sorted within each column, the diagonal first).
     pub(crate) row_idx: Vec<usize>,
-    /// Per factor: the blocks its products add to.
-    pub(crate) targets: Vec<Vec<BlockTarget>>,
+    /// The blocks the factors' products add to, block column by block column (elimination
+    /// order), in factor order within a column ([`Column::targets`]).
+    pub(crate) targets: Vec<BlockTarget>,
+    /// `(factor, key slot)` of the factors on each variable, block column by block column, in
+    /// factor order within a column ([`Column::gradient`]).
+    pub(crate) gradients: Vec<(usize, usize)>,
     /// Flattened per-column start positions (see [`BlockTarget::start`]).
     pub(crate) col_starts: Vec<usize>,
     /// Position of each diagonal entry of `H` in the value array.
     pub(crate) diagonal: Vec<usize>,
+    /// The key slots of every factor, flattened: factor `f`'s are
+    /// `slot_ptr[f]..slot_ptr[f + 1]`.
+    pub(crate) slot_ptr: Vec<usize>,
+    /// The tangent dimension of the variable in each key slot (free or fixed).
+    pub(crate) slot_dims: Vec<usize>,
     /// The block columns in elimination order (their value ranges and gradient segments
     /// follow one another).
     pub(crate) columns: Vec<Column>,
 }
 
+/// No free variable in a factor's key slot (the key is fixed).
+const FIXED: usize = usize::MAX;
+
+/// Sorts and deduplicates each segment `idx[ptr[i]..ptr[i + 1]]` of a compressed adjacency,
+/// compacting the array; `ptr` is updated.
+fn sort_dedup_segments(ptr: &mut [usize], idx: &mut Vec<usize>) {
+    let mut write = 0;
+    let mut start = 0;
+    for i in 0..ptr.len() - 1 {
+        let end = ptr[i + 1];
+        idx[start..end].sort_unstable();
+        let first = write;
+        for k in start..end {
+            if write == first || idx[write - 1] != idx[k] {
+                idx[write] = idx[k];
+                write += 1;
+            }
+        }
+        ptr[i] = first;
+        start = end;
+    }
+    let last = ptr.len() - 1;
+    ptr[last] = write;
+    idx.truncate(write);
+}
+
 impl Structure {
     /// Analyses `graph` with the variables of `values` not in `fixed` as unknowns.
+    ///
+    /// Everything is built in flat arrays (compressed adjacency lists, one slot table for all
+    /// factors, lists grouped by counting sort), with one lookup per factor key.
     pub(crate) fn new(
         graph: &FactorGraph,
         values: &Values,
         fixed: &BTreeSet<KeyId>,
     ) -> Result<Self, PgoError> {
-        graph.check(values)?;
+        // All variables in key order (`values` iterates sorted), their dimensions, and for each
+        // its index among the free variables (`FIXED` if fixed).
+        let mut all_keys = Vec::with_capacity(values.len());
+        let mut all_dims = Vec::with_capacity(values.len());
+        let mut free_of = Vec::with_capacity(values.len());
+        let mut keys = Vec::new();
+        let mut dims = Vec::new();
+        for (key, var) in values.iter() {
+            all_keys.push(key);
+            all_dims.push(var.dim());
+            if fixed.contains(&key) {
+                free_of.push(FIXED);
+            } else {
+                free_of.push(keys.len());
+                keys.push(key);
+                dims.push(var.dim());
+            }
+        }
+        // The free variable of every factor's key slot (`FIXED` for a fixed one), factor `f`'s
+        // slots at `slot_ptr[f]..slot_ptr[f + 1]`. A missing key or a noise model of the wrong
+        // dimension is reported as `FactorGraph::check` reports it.
+        let factors = graph.factors();
+        let mut slot_ptr = Vec::with_capacity(factors.len() + 1);
+        slot_ptr.push(0);
+        let mut slot_var = Vec::with_capacity(2 * factors.len());
+        let mut slot_dims = Vec::with_capacity(2 * factors.len());
+        let mut valid = true;
+        for f in factors {
+            valid &= f.residual_dim() == f.noise_model().dim();
+            for k in f.keys() {
+                match all_keys.binary_search(k) {
+                    Ok(i) => {
+                        slot_var.push(free_of[i]);
+                        slot_dims.push(all_dims[i]);
+                    }
+                    Err(_) => {
+                        valid = false;
+                        slot_var.push(FIXED);
+                        slot_dims.push(0);
+                    }
+                }
+            }
+            slot_ptr.push(slot_var.len());
+        }
+        if !valid {
+            graph.check(values)?;
+            unreachable!("FactorGraph::check accepts what the analysis rejected");
+        }
         for key in fixed {
             if !values.contains(*key) {
                 return Err(PgoError::UnknownFixedVariable { key: *key });
             }
         }
-        // Free variables in key order (`values` iterates sorted), looked up by binary search.
-        let mut keys = Vec::new();
-        let mut dims = Vec::new();
-        for (key, var) in values.iter() {
-            if fixed.contains(&key) {
-                continue;
-            }
-            keys.push(key);
-            dims.push(var.dim());
-        }
-        let index = |k: &KeyId| keys.binary_search(k).ok();
         let n_vars = keys.len();
-        // Free-variable slots of every factor, and the variable adjacency (both directions).
-        let mut slots = Vec::with_capacity(graph.len());
-        let mut neighbours: Vec<Vec<usize>> = vec![Vec::new(); n_vars];
-        for (fi, f) in graph.factors().iter().enumerate() {
-            let s: Vec<Option<usize>> = f.keys().iter().map(index).collect();
-            let free: Vec<usize> = s.iter().flatten().copied().collect();
-            for (i, &a) in free.iter().enumerate() {
-                for &b in &free[..i] {
+        let slots = |f: usize| &slot_var[slot_ptr[f]..slot_ptr[f + 1]];
+        // The variable adjacency (both directions), compressed: count, fill, sort and dedup.
+        let mut adj_ptr = vec![0usize; n_vars + 1];
+        for fi in 0..factors.len() {
+            let s = slots(fi);
+            for (i, &a) in s.iter().enumerate() {
+                if a == FIXED {
+                    continue;
+                }
+                for &b in &s[..i] {
+                    if b == FIXED {
+                        continue;
+                    }
                     if a == b {
                         return Err(PgoError::RepeatedKey { factor: fi });
                     }
-                    neighbours[a].push(b);
-                    neighbours[b].push(a);
+                    adj_ptr[a + 1] += 1;
+                    adj_ptr[b + 1] += 1;
                 }
             }
-            slots.push(s);
         }
-        for list in &mut neighbours {
-            list.sort_unstable();
-            list.dedup();
+        for v in 0..n_vars {
+            adj_ptr[v + 1] += adj_ptr[v];
         }
+        let mut adj = vec![0usize; adj_ptr[n_vars]];
+        {
+            let mut fill = adj_ptr.clone();
+            for fi in 0..factors.len() {
+                let s = slots(fi);
+                for (i, &a) in s.iter().enumerate() {
+                    for &b in &s[..i] {
+                        if a != FIXED && b != FIXED {
+                            adj[fill[a]] = b;
+                            fill[a] += 1;
+                            adj[fill[b]] = a;
+                            fill[b] += 1;
+                        }
+                    }
+                }
+            }
+        }
+        sort_dedup_segments(&mut adj_ptr, &mut adj);
+        let neighbours = |v: usize| &adj[adj_ptr[v]..adj_ptr[v + 1]];
         // Elimination order: `order[k]` is the variable eliminated k-th, `rank[v]` its place.
-        let order = amd_order(&neighbours)?;
+        let order = amd_order(&adj_ptr, &adj)?;
         let mut rank = vec![0; n_vars];
         for (k, &v) in order.iter().enumerate() {
             rank[v] = k;
@@ -138,26 +237,39 @@ impl Structure {
         let mut col_ptr = Vec::with_capacity(n + 1);
         let mut row_idx = Vec::new();
         col_ptr.push(0);
-        // Per block column `b`: its row blocks (`rows[b]`, ascending rank) and, for each, the
-        // offset of its per-column starts in `col_starts`.
-        let mut block_rows: Vec<Vec<(usize, usize)>> = vec![Vec::new(); n_vars];
-        let mut col_starts = Vec::new();
-        let mut diagonal = vec![0; n];
+        // Per block column `b`: its row blocks sorted by variable, each with the offset of its
+        // per-column starts in `col_starts` (`block_rows[block_ptr[b]..block_ptr[b + 1]]`),
+        // for the lookups below.
+        let mut block_ptr = vec![0usize; n_vars + 1];
         for &b in &order {
-            let mut rows: Vec<usize> = Vec::with_capacity(neighbours[b].len() + 1);
-            rows.push(b);
-            rows.extend(neighbours[b].iter().copied().filter(|&a| rank[a] > rank[b]));
-            rows[1..].sort_unstable_by_key(|&a| rank[a]);
-            let list: Vec<(usize, usize)> = rows
-                .iter()
-                .map(|&a| {
-                    let start = col_starts.len();
-                    col_starts.extend(std::iter::repeat_n(0, dims[b]));
-                    (a, start)
-                })
-                .collect();
+            let below = neighbours(b).iter().filter(|&&a| rank[a] > rank[b]).count();
+            block_ptr[b + 1] = below + 1;
+        }
+        for v in 0..n_vars {
+            block_ptr[v + 1] += block_ptr[v];
+        }
+        let mut block_rows = vec![(0usize, 0usize); block_ptr[n_vars]];
+        let mut col_starts = Vec::with_capacity(block_rows.len() * 6);
+        let mut diagonal = vec![0; n];
+        let mut rows: Vec<(usize, usize)> = Vec::new();
+        for &b in &order {
+            // Row blocks in elimination order: the diagonal block, then ascending rank.
+            rows.clear();
+            rows.push((b, col_starts.len()));
+            col_starts.extend(std::iter::repeat_n(0, dims[b]));
+            let first_below = rows.len();
+            for &a in neighbours(b) {
+                if rank[a] > rank[b] {
+                    rows.push((a, 0));
+                }
+            }
+            rows[first_below..].sort_unstable_by_key(|&(a, _)| rank[a]);
+            for row in &mut rows[first_below..] {
+                row.1 = col_starts.len();
+                col_starts.extend(std::iter::repeat_n(0, dims[b]));
+            }
             for j in 0..dims[b] {
-                for &(a, start) in &list {
+                for &(a, start) in &rows {
                     let pos = row_idx.len();
                     col_starts[start + j] = pos;
                     let first = if a == b { j } else { 0 };
@@ -168,57 +280,82 @@ impl Structure {
                 }
                 col_ptr.push(row_idx.len());
             }
-            // Sorted by variable for the lookups below.
-            let mut list = list;
+            let list = &mut block_rows[block_ptr[b]..block_ptr[b + 1]];
+            list.copy_from_slice(&rows);
             list.sort_unstable();
-            block_rows[b] = list;
         }
         let block_start = |a: usize, b: usize| {
-            let list = &block_rows[b];
+            let list = &block_rows[block_ptr[b]..block_ptr[b + 1]];
             list[list.partition_point(|&(r, _)| r < a)].1
         };
-        let targets: Vec<Vec<BlockTarget>> = slots
-            .iter()
-            .map(|s| {
-                let mut t = Vec::new();
-                for (p, a) in s.iter().enumerate() {
-                    for (q, b) in s.iter().enumerate() {
-                        if let (Some(a), Some(b)) = (a, b)
-                            && rank[*a] >= rank[*b]
-                        {
-                            t.push(BlockTarget {
+        // The products and gradients of each block column, in factor order (a counting sort
+        // by column: count, then fill in factor order).
+        let mut target_ptr = vec![0usize; n_vars + 1];
+        let mut gradient_ptr = vec![0usize; n_vars + 1];
+        for fi in 0..factors.len() {
+            let s = slots(fi);
+            for &a in s {
+                if a == FIXED {
+                    continue;
+                }
+                gradient_ptr[rank[a] + 1] += 1;
+                for &b in s {
+                    if b != FIXED && rank[a] >= rank[b] {
+                        target_ptr[rank[b] + 1] += 1;
+                    }
+                }
+            }
+        }
+        for k in 0..n_vars {
+            target_ptr[k + 1] += target_ptr[k];
+            gradient_ptr[k + 1] += gradient_ptr[k];
+        }
+        let placeholder =
+            BlockTarget { factor: 0, row_slot: 0, col_slot: 0, diagonal: false, start: 0 };
+        let mut targets = vec![placeholder; target_ptr[n_vars]];
+        let mut gradients = vec![(0, 0); gradient_ptr[n_vars]];
+        {
+            let mut next_target = target_ptr.clone();
+            let mut next_gradient = gradient_ptr.clone();
+            for fi in 0..factors.len() {
+                let s = slots(fi);
+                for (p, &a) in s.iter().enumerate() {
+                    if a == FIXED {
+                        continue;
+                    }
+                    for (q, &b) in s.iter().enumerate() {
+                        if b != FIXED && rank[a] >= rank[b] {
+                            let k = &mut next_target[rank[b]];
+                            targets[*k] = BlockTarget {
+                                factor: fi,
                                 row_slot: p,
                                 col_slot: q,
                                 diagonal: a == b,
-                                start: block_start(*a, *b),
-                            });
+                                start: block_start(a, b),
+                            };
+                            *k += 1;
                         }
                     }
                 }
-                t
-            })
-            .collect();
-        let mut columns: Vec<Column> = order
-            .iter()
-            .map(|&v| Column {
-                var: v,
-                values: col_ptr[offsets[v]]..col_ptr[offsets[v] + dims[v]],
-                targets: Vec::new(),
-                gradient: Vec::new(),
-            })
-            .collect();
-        for (fi, (s, ts)) in slots.iter().zip(&targets).enumerate() {
-            for (ti, t) in ts.iter().enumerate() {
-                if let Some(b) = s[t.col_slot] {
-                    columns[rank[b]].targets.push((fi, ti));
-                }
-            }
-            for (slot, var) in s.iter().enumerate() {
-                if let Some(v) = var {
-                    columns[rank[*v]].gradient.push((fi, slot));
+                for (slot, &v) in s.iter().enumerate() {
+                    if v != FIXED {
+                        let k = &mut next_gradient[rank[v]];
+                        gradients[*k] = (fi, slot);
+                        *k += 1;
+                    }
                 }
             }
         }
+        let columns: Vec<Column> = order
+            .iter()
+            .enumerate()
+            .map(|(k, &v)| Column {
+                var: v,
+                values: col_ptr[offsets[v]]..col_ptr[offsets[v] + dims[v]],
+                targets: target_ptr[k]..target_ptr[k + 1],
+                gradient: gradient_ptr[k]..gradient_ptr[k + 1],
+            })
+            .collect();
         Ok(Self {
             keys,
             offsets,
@@ -227,8 +364,11 @@ impl Structure {
             col_ptr,
             row_idx,
             targets,
+            gradients,
             col_starts,
             diagonal,
+            slot_ptr,
+            slot_dims,
             columns,
         })
     }
@@ -240,16 +380,16 @@ impl Structure {
 }
 
 /// Approximate minimum degree ordering (faer's AMD, with its default dense-row and aggressive
-/// absorption settings) of the graph with adjacency lists `neighbours` (symmetric, sorted, no
-/// self loops). Returns the variables in elimination order.
-fn amd_order(neighbours: &[Vec<usize>]) -> Result<Vec<usize>, PgoError> {
-    let n = neighbours.len();
+/// absorption settings) of the graph with compressed adjacency lists `adj[adj_ptr[v]..adj_ptr[v + 1]]`
+/// (symmetric, sorted, no self loops). Returns the variables in elimination order.
+fn amd_order(adj_ptr: &[usize], adj: &[usize]) -> Result<Vec<usize>, PgoError> {
+    let n = adj_ptr.len() - 1;
     // The strictly upper pattern, column by column, rows ascending.
     let mut col_ptr = Vec::with_capacity(n + 1);
-    let mut row_idx = Vec::new();
+    let mut row_idx = Vec::with_capacity(adj.len() / 2);
     col_ptr.push(0);
-    for (j, list) in neighbours.iter().enumerate() {
-        row_idx.extend(list.iter().copied().take_while(|&i| i < j));
+    for j in 0..n {
+        row_idx.extend(adj[adj_ptr[j]..adj_ptr[j + 1]].iter().copied().take_while(|&i| i < j));
         col_ptr.push(row_idx.len());
     }
     let nnz = row_idx.len();
