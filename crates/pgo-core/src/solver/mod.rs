@@ -542,25 +542,23 @@ impl<'a> Engine<'a> {
             rest = r;
         }
         let layouts = &self.layouts;
-        let one = |((f, l), (part, cost)): (
-            (&Box<dyn slam_core::Factor>, &FactorLayout),
-            (&mut &mut [f64], &mut f64),
-        )| {
-            linearize_one(f.as_ref(), values, l.m, &s.slot_dims[l.slots.clone()], part, cost)
-        };
+        let one =
+            |f: &dyn slam_core::Factor, l: &FactorLayout, part: &mut [f64], cost: &mut f64| {
+                linearize_one(f, values, l.m, &s.slot_dims[l.slots.clone()], part, cost)
+            };
         let failure = if self.options.parallel {
             factors
                 .par_iter()
                 .zip(layouts.par_iter())
                 .zip(parts.par_iter_mut().zip(self.linearized_costs.par_iter_mut()))
-                .map(one)
+                .map(|((f, l), (part, cost))| one(f.as_ref(), l, part, cost))
                 .find_first(Result::is_err)
         } else {
             factors
                 .iter()
                 .zip(layouts.iter())
                 .zip(parts.iter_mut().zip(self.linearized_costs.iter_mut()))
-                .map(one)
+                .map(|((f, l), (part, cost))| one(f.as_ref(), l, part, cost))
                 .find(Result::is_err)
         };
         if let Some(Err(e)) = failure {
