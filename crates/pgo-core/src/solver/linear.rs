@@ -31,7 +31,8 @@ use multifrontal::Multifrontal;
 
 /// A reusable sparse Cholesky solver for one [`Structure`].
 pub(crate) struct SparseCholesky {
-    pattern: SymbolicSparseColMat<usize>,
+    /// The pattern of the matrix, kept only for faer's numeric factorisation.
+    pattern: Option<SymbolicSparseColMat<usize>>,
     symbolic: SymbolicCholesky<usize>,
     l_values: Vec<f64>,
     buffer: MemBuffer,
@@ -56,13 +57,6 @@ impl SparseCholesky {
     /// the calling thread). The results are the same bits for every `threads`.
     pub(crate) fn with_threads(structure: &Structure, threads: usize) -> Result<Self, PgoError> {
         let n = structure.n;
-        let pattern = SymbolicSparseColMat::new_checked(
-            n,
-            n,
-            structure.col_ptr.clone(),
-            None,
-            structure.row_idx.clone(),
-        );
         // With the identity ordering faer's symbolic analysis reads its input as the upper
         // triangle whatever `Side` says; the numeric factorisation then reads the lower one.
         let (upper_ptr, upper_idx) = transpose_pattern(n, &structure.col_ptr, &structure.row_idx);
@@ -88,7 +82,7 @@ impl SparseCholesky {
             .map_err(|_| PgoError::LinearSolver("out of memory for the factorisation".into()))?;
         let l_values = vec![0.0; symbolic.len_val()];
         let mut solver = Self {
-            pattern,
+            pattern: None,
             symbolic,
             l_values,
             buffer,
@@ -102,8 +96,22 @@ impl SparseCholesky {
         if let Some(mf) = &solver.multifrontal {
             solver.arena = vec![0.0; mf.arena_len()];
             solver.solve_work = vec![0.0; mf.solve_work_len()];
+        } else {
+            solver.keep_pattern(structure);
         }
         Ok(solver)
+    }
+
+    /// Keeps a copy of `structure`'s pattern, which faer's numeric factorisation reads.
+    fn keep_pattern(&mut self, structure: &Structure) {
+        let n = structure.n;
+        self.pattern = Some(SymbolicSparseColMat::new_checked(
+            n,
+            n,
+            structure.col_ptr.clone(),
+            None,
+            structure.row_idx.clone(),
+        ));
     }
 
     /// Number of stored entries of the Cholesky factor.
@@ -130,7 +138,14 @@ impl SparseCholesky {
     /// As [`Self::factorize_or_pivot`], with faer's own (sequential, left-looking) numeric
     /// factorisation.
     fn factorize_with_faer(&mut self, values: &[f64]) -> Result<(), usize> {
-        let a = SparseColMatRef::new(self.pattern.as_ref(), values);
+        let Some(pattern) = &self.pattern else {
+            // Unreachable: `new` keeps the pattern whenever this path can be taken (and the
+            // tests keep it to compare with it).
+            debug_assert!(false, "faer's factorisation without the matrix pattern");
+            self.factored = false;
+            return Err(0);
+        };
+        let a = SparseColMatRef::new(pattern.as_ref(), values);
         let result = self.symbolic.factorize_numeric_llt::<f64>(
             &mut self.l_values,
             a,
@@ -357,6 +372,7 @@ mod tests {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         pool.install(|| {
             let mut solver = SparseCholesky::new(structure).unwrap();
+            solver.keep_pattern(structure);
             let tasks =
                 solver.multifrontal.as_ref().expect("the multifrontal path").parallel_tasks();
             if threads > 1 && structure.n > 1000 {
@@ -378,6 +394,7 @@ mod tests {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         pool.install(|| {
             let mut solver = SparseCholesky::new(structure).unwrap();
+            solver.keep_pattern(structure);
             solver.factorize_or_pivot(values).expect("positive definite");
             let b: Vec<f64> = (0..structure.n).map(|i| ((i * 7919) % 101) as f64 - 50.0).collect();
             let mut ours = b.clone();

@@ -2,9 +2,11 @@
 //! update, as g2o), Gauss–Newton and Powell's dogleg.
 //!
 //! Each iteration linearises every factor (in parallel; each factor writes only its own
-//! buffers), assembles `H = Σ w JᵀΩJ` and `g = Σ w JᵀΩr` serially in factor order (so the result
-//! does not depend on the thread count), and solves with a sparse Cholesky whose ordering and
-//! symbolic factorisation were computed once (module `linear`). Robust kernels enter as g2o applies
+//! buffers), assembles `H = Σ w JᵀΩJ` and `g = Σ w JᵀΩr` in parallel by block column, every
+//! entry summed in factor order (so the result does not depend on the thread count), and solves
+//! with a sparse Cholesky whose ordering and symbolic factorisation were computed once and whose
+//! numeric factorisation and solves run over independent subtrees in parallel, again the same
+//! bits on any number of threads (module `linear`). Robust kernels enter as g2o applies
 //! them (theory.md §E.4): the weight `w = ρ'(s)`, `s = rᵀΩr`, multiplies `Ω`; the cost is
 //! `½ Σ ρ(s)`.
 
@@ -100,7 +102,8 @@ pub struct OptimizerOptions {
     pub lm_step_extension: bool,
     /// Dogleg: initial trust-region radius (GTSAM's default 1).
     pub dogleg_initial_radius: f64,
-    /// Linearise factors in parallel (results are identical either way).
+    /// Linearise factors, factorise and solve in parallel on the current rayon pool (results
+    /// are the same bits either way; `false` runs everything on the calling thread).
     pub parallel: bool,
 }
 
@@ -312,7 +315,8 @@ impl Optimizer {
         if structure.n == 0 {
             return Err(PgoError::NothingToOptimize);
         }
-        let mut solver = SparseCholesky::new(&structure)?;
+        let threads = if self.options.parallel { rayon::current_num_threads() } else { 1 };
+        let mut solver = SparseCholesky::with_threads(&structure, threads)?;
         let analysis_s = start.elapsed().as_secs_f64();
         let mut engine = Engine::new(graph, &structure, &self.options);
         let initial_cost = engine.cost(values)?;

@@ -34,7 +34,7 @@ use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
 use faer::reborrow::{Reborrow, ReborrowMut};
 use faer::{Accum, MatMut, MatRef, Par};
 use pulp::{Arch, Simd, WithSimd};
-use std::collections::HashSet;
+use std::collections::{BinaryHeap, HashSet};
 
 use rayon::prelude::*;
 
@@ -596,7 +596,7 @@ fn plan_arena(
     base: usize,
     u_off: &mut [usize],
 ) -> usize {
-    let mut placed = HashSet::with_capacity(nodes.len());
+    let mut placed = vec![false; sizes.len()];
     // Free intervals (start, length), ascending and not touching one another.
     let mut free: Vec<(usize, usize)> = Vec::new();
     let mut end = 0;
@@ -621,9 +621,9 @@ fn plan_arena(
             end - need
         };
         u_off[s] = base + at;
-        placed.insert(s);
+        placed[s] = true;
         for &c in &children[s] {
-            if sizes[c] > 0 && placed.contains(&c) {
+            if sizes[c] > 0 && placed[c] {
                 release(&mut free, u_off[c] - base, sizes[c]);
             }
         }
@@ -793,40 +793,42 @@ impl Schedule {
             }
         }
         let total: f64 = work.iter().sum();
-        let mut tasks: Vec<usize> = (0..ns).filter(|&s| parent[s] == usize::MAX).collect();
-        let estimate = |tasks: &[usize], top: f64| {
-            top + longest_first(tasks.iter().map(|&t| subtree[t]), threads)
-                .into_iter()
-                .fold(0.0, f64::max)
+        // The tasks in a heap by subtree work (ties: the lower supernode first). The time of a
+        // split is estimated as the top's work plus the larger of the heaviest task and an
+        // even share of the rest: a lower bound of the longest-first schedule, which it
+        // approaches once the tasks are many and small, computed in O(1) per split.
+        // (The bits of a non-negative float order as the float does.)
+        let key = |s: usize| (subtree[s].to_bits(), std::cmp::Reverse(s));
+        let is_root = |s: usize| parent[s] == usize::MAX;
+        let mut tasks: BinaryHeap<_> = (0..ns).filter(|&s| is_root(s)).map(key).collect();
+        let estimate = |heaviest: f64, top: f64| top + heaviest.max((total - top) / threads as f64);
+        let heaviest = |tasks: &BinaryHeap<(u64, std::cmp::Reverse<usize>)>| {
+            tasks.peek().map_or(0.0, |&(bits, _)| f64::from_bits(bits))
         };
         let mut top_work = 0.0;
         let mut splits = Vec::new();
-        let (mut best, mut best_splits) = (estimate(&tasks, 0.0), 0);
-        while splits.len() < ns {
-            let Some((i, &t)) =
-                tasks.iter().enumerate().max_by(|a, b| subtree[*a.1].total_cmp(&subtree[*b.1]))
-            else {
-                break;
-            };
-            if subtree[t] < MIN_SPLIT_SHARE * total {
+        let (mut best, mut best_splits) = (estimate(heaviest(&tasks), 0.0), 0);
+        while let Some(&(bits, std::cmp::Reverse(t))) = tasks.peek() {
+            if f64::from_bits(bits) < MIN_SPLIT_SHARE * total {
                 break;
             }
-            tasks.swap_remove(i);
-            tasks.extend_from_slice(&children[t]);
+            tasks.pop();
+            tasks.extend(children[t].iter().map(|&c| key(c)));
             splits.push(t);
             top_work += work[t];
-            let e = estimate(&tasks, top_work);
+            let e = estimate(heaviest(&tasks), top_work);
             if e < best {
                 (best, best_splits) = (e, splits.len());
             }
         }
-        // Replay the best split.
+        // Replay the best split: the top is its first splits, the tasks the subtrees below.
         let mut top: Vec<usize> = splits[..best_splits].to_vec();
-        let mut roots: Vec<usize> = (0..ns).filter(|&s| parent[s] == usize::MAX).collect();
+        let mut in_top = vec![false; ns];
         for &t in &top {
-            roots.retain(|&r| r != t);
-            roots.extend_from_slice(&children[t]);
+            in_top[t] = true;
         }
+        let mut roots: Vec<usize> =
+            (0..ns).filter(|&s| !in_top[s] && (is_root(s) || in_top[parent[s]])).collect();
         top.sort_unstable();
         // Bundle the subtrees: a few bundles per thread, filled longest task first.
         roots.sort_by(|a, b| subtree[*b].total_cmp(&subtree[*a]).then(a.cmp(b)));
@@ -843,20 +845,6 @@ impl Schedule {
         let tasks = bundles.into_iter().map(|(_, nodes)| nodes).filter(|n| !n.is_empty()).collect();
         Self { tasks, top, regions: Vec::new() }
     }
-}
-
-/// The loads of `threads` threads when jobs of the given sizes are handed out longest first,
-/// each to the least loaded thread.
-fn longest_first(sizes: impl Iterator<Item = f64>, threads: usize) -> Vec<f64> {
-    let mut sizes: Vec<f64> = sizes.collect();
-    sizes.sort_by(|a, b| b.total_cmp(a));
-    let mut loads = vec![0.0f64; threads.max(1)];
-    for size in sizes {
-        if let Some(l) = loads.iter_mut().min_by(|a, b| a.total_cmp(b)) {
-            *l += size;
-        }
-    }
-    loads
 }
 
 /// Appends the subtree of `root` to `out` in postorder (children in ascending order, each
