@@ -44,6 +44,8 @@ pub(crate) struct SparseCholesky {
     arena: Vec<f64>,
     /// The work space of its solves (the update vectors).
     solve_work: Vec<f64>,
+    /// Positions of the diagonal entries in the matrix's value array.
+    diagonal: Vec<usize>,
 }
 
 impl SparseCholesky {
@@ -90,6 +92,7 @@ impl SparseCholesky {
             multifrontal: None,
             arena: Vec::new(),
             solve_work: Vec::new(),
+            diagonal: structure.diagonal.clone(),
         };
         solver.multifrontal =
             Multifrontal::new(solver.layout()?, &structure.col_ptr, &structure.row_idx, threads);
@@ -127,10 +130,28 @@ impl SparseCholesky {
 
     /// As [`Self::factorize`], but a failure names the column whose pivot was not positive.
     pub(crate) fn factorize_or_pivot(&mut self, values: &[f64]) -> Result<(), usize> {
+        self.factorize_damped_or_pivot(values, 0.0)
+    }
+
+    /// Factorises `A + λI`, where `A` has the structure's pattern and `values` (lower
+    /// triangle), without forming the damped matrix; `false` if it is not numerically
+    /// positive definite.
+    pub(crate) fn factorize_damped(&mut self, values: &[f64], lambda: f64) -> bool {
+        self.factorize_damped_or_pivot(values, lambda).is_ok()
+    }
+
+    fn factorize_damped_or_pivot(&mut self, values: &[f64], lambda: f64) -> Result<(), usize> {
         let Some(mf) = &self.multifrontal else {
-            return self.factorize_with_faer(values);
+            if lambda == 0.0 {
+                return self.factorize_with_faer(values);
+            }
+            let mut damped = values.to_vec();
+            for &d in &self.diagonal {
+                damped[d] += lambda;
+            }
+            return self.factorize_with_faer(&damped);
         };
-        let result = mf.factorize(values, &mut self.l_values, &mut self.arena);
+        let result = mf.factorize(values, lambda, &mut self.l_values, &mut self.arena);
         self.factored = result.is_ok();
         result
     }
@@ -439,6 +460,16 @@ mod tests {
                     }
                 }
             }
+            // Damping inside the factorisation is damping the matrix first, to the bit.
+            let mut solver = SparseCholesky::new(&structure).unwrap();
+            assert!(solver.factorize_damped(&h, 0.25));
+            let inside = solver.l_values.clone();
+            let mut damped = h.clone();
+            for &d in &structure.diagonal {
+                damped[d] += 0.25;
+            }
+            solver.factorize_or_pivot(&damped).expect("positive definite");
+            assert!(inside.iter().zip(&solver.l_values).all(|(a, b)| a.to_bits() == b.to_bits()));
             let (x, faer_x) = solve_on(1, &structure, &h);
             let x_scale = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
             for (a, b) in x.iter().zip(&faer_x) {

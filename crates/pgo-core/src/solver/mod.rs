@@ -430,8 +430,6 @@ struct Engine<'a> {
     hessian: Vec<f64>,
     /// `g = Σ w JᵀΩr`.
     gradient: Vec<f64>,
-    /// Work array for the damped matrix.
-    damped: Vec<f64>,
     /// Per-factor cost terms of the last cost evaluation.
     costs: Vec<f64>,
     /// Whether `hessian` and `gradient` are the linearisation at the current values (cleared
@@ -498,7 +496,6 @@ impl<'a> Engine<'a> {
             gradients,
             hessian: vec![0.0; structure.nnz()],
             gradient: vec![0.0; structure.n],
-            damped: vec![0.0; structure.nnz()],
             costs: vec![0.0; graph.len()],
             fresh: false,
         }
@@ -606,13 +603,7 @@ impl<'a> Engine<'a> {
         solver: &mut SparseCholesky,
         lambda: f64,
     ) -> Result<Option<Vec<f64>>, PgoError> {
-        self.damped.copy_from_slice(&self.hessian);
-        if lambda != 0.0 {
-            for &d in &self.structure.diagonal {
-                self.damped[d] += lambda;
-            }
-        }
-        if !solver.factorize(&self.damped) {
+        if !solver.factorize_damped(&self.hessian, lambda) {
             return Ok(None);
         }
         let mut delta: Vec<f64> = self.gradient.iter().map(|g| -g).collect();

@@ -412,12 +412,13 @@ impl Multifrontal {
         self.schedule.regions.last().copied().unwrap_or(0)
     }
 
-    /// `A = L Lᵀ`: writes `L` into `l_values` (faer's supernodal layout, the strict upper
+    /// `A + λI = L Lᵀ`: writes `L` into `l_values` (faer's supernodal layout, the strict upper
     /// triangles of the diagonal blocks zero), with `arena` (of [`Self::arena_len`]) as work
     /// space. On a non-positive pivot returns the smallest column index at which one was met.
     pub(crate) fn factorize(
         &self,
         a_values: &[f64],
+        lambda: f64,
         l_values: &mut [f64],
         arena: &mut [f64],
     ) -> Result<(), usize> {
@@ -441,7 +442,7 @@ impl Multifrontal {
             type Work<'w, 'l> = (&'w mut Nodes<'l>, usize, &'l mut [f64]);
             let run = |(nodes, base, region): &mut Work<'_, '_>| {
                 let mut poisoned = HashSet::new();
-                let failure = self.run(a_values, nodes, region, *base, &mut poisoned);
+                let failure = self.run(a_values, lambda, nodes, region, *base, &mut poisoned);
                 (failure, poisoned)
             };
             let results: Vec<(Option<usize>, HashSet<usize>)> = if work.len() > 1 {
@@ -457,7 +458,7 @@ impl Multifrontal {
             failure
         };
         // The top reads the tasks' roots' updates: it gets the whole arena.
-        let top_failure = self.run(a_values, &mut top, arena, 0, &mut poisoned);
+        let top_failure = self.run(a_values, lambda, &mut top, arena, 0, &mut poisoned);
         min_option(failure, top_failure).map_or(Ok(()), Err)
     }
 
@@ -473,6 +474,7 @@ impl Multifrontal {
     fn run(
         &self,
         a_values: &[f64],
+        lambda: f64,
         nodes: &mut [(usize, &mut [f64])],
         region: &mut [f64],
         base: usize,
@@ -504,6 +506,11 @@ impl Multifrontal {
             l.fill(0.0);
             for k in self.a_ptr[s]..self.a_ptr[s + 1] {
                 l[self.a_target[k] - val_base] = a_values[k];
+            }
+            if lambda != 0.0 {
+                for j in 0..ncols {
+                    l[j * m + j] += lambda;
+                }
             }
             let child_update = |c: usize| {
                 let pc = lay.pattern(c).len();
