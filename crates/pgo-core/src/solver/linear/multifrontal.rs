@@ -770,9 +770,9 @@ impl Schedule {
     /// Splits the supernodal tree for `threads` threads: starting from the roots as tasks,
     /// the heaviest task is split (its root moves to `top`, its children become tasks) while
     /// it carries more than [`MIN_SPLIT_SHARE`] of the work; of all the splits seen, the one
-    /// with the smallest estimated time (the top's work plus the longest thread of a
-    /// longest-task-first assignment) is kept. The tasks are then packed, longest first, into
-    /// a few bundles per thread, so that a thread that finishes early can take another.
+    /// with the smallest estimated time (the top's work plus the larger of the heaviest task
+    /// and an even share of the rest) is kept. The tasks are then packed, longest first, into
+    /// one bundle per thread.
     fn plan(
         layout: &FactorLayout,
         parent: &[usize],
@@ -837,9 +837,11 @@ impl Schedule {
         let mut roots: Vec<usize> =
             (0..ns).filter(|&s| !in_top[s] && (is_root(s) || in_top[parent[s]])).collect();
         top.sort_unstable();
-        // Bundle the subtrees: a few bundles per thread, filled longest task first.
+        // Bundle the subtrees, one bundle per thread, filled longest task first (each bundle has
+        // its own region of the update arena, so fewer bundles take less memory: sphere2500
+        // 12.8 MB with two bundles against 16.6 MB with eight, and fresh pages are expensive).
         roots.sort_by(|a, b| subtree[*b].total_cmp(&subtree[*a]).then(a.cmp(b)));
-        let n_bundles = (4 * threads).min(roots.len());
+        let n_bundles = threads.min(roots.len());
         let mut bundles: Vec<(f64, Vec<usize>)> = vec![(0.0, Vec::new()); n_bundles];
         for &r in &roots {
             let Some(lightest) = bundles.iter_mut().min_by(|a, b| a.0.total_cmp(&b.0)) else {
