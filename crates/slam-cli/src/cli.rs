@@ -110,6 +110,11 @@ pub(crate) struct OptimizeArgs {
     /// Iteration limit.
     #[arg(long, default_value_t = 100)]
     pub(crate) max_iters: usize,
+    /// Damping and stopping rule: pgo-core (Nielsen's λ update, relative decrease 1e-7) or
+    /// gtsam (GTSAM 4.3's LevenbergMarquardtParams defaults: λ₀ = 1e-5 divided or multiplied
+    /// by 10, relative and absolute decrease 1e-5; the iterates GTSAM's LM takes).
+    #[arg(long, value_enum, default_value = "pgo-core")]
+    pub(crate) preset: Preset,
     /// Certify global optimality (SE-Sync).
     #[arg(long)]
     pub(crate) certify: bool,
@@ -125,6 +130,15 @@ pub(crate) struct OptimizeArgs {
     /// (counted in pd_repairs) instead of failing.
     #[arg(long)]
     pub(crate) repair_information: bool,
+}
+
+/// The optimiser's damping and stopping rule.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub(crate) enum Preset {
+    /// pgo-core's defaults (`OptimizerOptions::default`).
+    PgoCore,
+    /// GTSAM 4.3's LM defaults (`OptimizerOptions::gtsam`).
+    Gtsam,
 }
 
 /// How the 3-D information of a g2o file is read.

@@ -12,7 +12,7 @@ use pgo_core::{Marginals, Method, Optimizer, OptimizerOptions, Problem};
 use serde_json::json;
 use slam_core::{LieGroup, Se2, Se3};
 
-use crate::cli::{G2oSemantics, InitMode, OptimizeArgs, SolverKind};
+use crate::cli::{G2oSemantics, InitMode, OptimizeArgs, Preset, SolverKind};
 
 /// Runs the command; returns the JSON report.
 pub(crate) fn run(args: &OptimizeArgs) -> Result<serde_json::Value> {
@@ -43,7 +43,10 @@ pub(crate) fn run(args: &OptimizeArgs) -> Result<serde_json::Value> {
             SolverKind::Dogleg => Method::Dogleg,
         },
         max_iterations: args.max_iters,
-        ..OptimizerOptions::default()
+        ..match args.preset {
+            Preset::PgoCore => OptimizerOptions::default(),
+            Preset::Gtsam => OptimizerOptions::gtsam(),
+        }
     })
     .with_fixed(problem.fixed.iter().copied());
     let start = Instant::now();
@@ -98,6 +101,10 @@ pub(crate) fn run(args: &OptimizeArgs) -> Result<serde_json::Value> {
         "marginals_s": marginals_s,
         "init": format!("{:?}", args.init).to_lowercase(),
         "solver": format!("{:?}", args.solver).to_lowercase(),
+        "preset": match args.preset {
+            Preset::PgoCore => "pgo-core",
+            Preset::Gtsam => "gtsam",
+        },
         "robust": args.robust.to_string(),
         "fixed": problem.fixed.len(),
         "pd_repairs": graph.pd_repairs,

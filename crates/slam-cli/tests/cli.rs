@@ -129,3 +129,28 @@ fn optimize_reports_malformed_input_with_its_line() {
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
     assert_eq!(v["pd_repairs"], 1);
 }
+
+#[test]
+fn optimize_with_the_gtsam_preset_takes_gtsams_iterations() {
+    // M3500 from its file guess: GTSAM 4.3's LM takes 5 iterations to 68.95743913407
+    // (tests/fixtures/gtsam_lm.json of pgo-core); pgo-core's own defaults take 6.
+    let dir = match slam_testkit::dataset("g2o/2d/M3500.g2o") {
+        Ok(root) => root,
+        Err(skip) => return eprintln!("{skip}"),
+    };
+    let file = dir.join("g2o/2d/M3500.g2o");
+    let run = |preset: &str| -> serde_json::Value {
+        let out = slam(&["optimize", file.to_str().unwrap(), "--preset", preset, "--json"]);
+        assert!(out.status.success(), "{preset}: {}", String::from_utf8_lossy(&out.stderr));
+        serde_json::from_slice(&out.stdout).expect("JSON")
+    };
+    let gtsam = run("gtsam");
+    assert_eq!(gtsam["preset"], "gtsam");
+    assert_eq!(gtsam["iterations"], 5, "{gtsam}");
+    let cost = gtsam["final_cost"].as_f64().unwrap();
+    assert!((cost - 68.95743913407).abs() <= 1e-9 * cost, "{cost}");
+    let own = run("pgo-core");
+    assert_eq!(own["iterations"], 6, "{own}");
+    let out = slam(&["optimize", file.to_str().unwrap(), "--preset", "g2o"]);
+    assert_eq!(out.status.code(), Some(2), "an unknown preset is a usage error");
+}
