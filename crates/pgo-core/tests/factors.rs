@@ -4,7 +4,7 @@
 use nalgebra::{DMatrix, Vector2, Vector3};
 use pgo_core::{BetweenFactor, PointObservationFactor, PriorFactor, RangeBearingFactor};
 use proptest::prelude::*;
-use slam_core::graph::{Key, NoiseModel, RobustKernel, Values};
+use slam_core::graph::{Key, NoiseModel, Values};
 use slam_core::{LieGroup, Se2, Se3};
 use slam_testkit::check_factor_jacobians;
 use slam_testkit::strategies as st;
@@ -30,8 +30,8 @@ proptest! {
         v.insert(kj, a.compose(&z).compose(&Se3::exp(&(xi * 0.2)))).unwrap();
         let f = BetweenFactor::new(ki, kj, z, info(6)).unwrap();
         check_factor_jacobians(&f, &v, 1e-6, 1e-6).map_err(TestCaseError::fail)?;
-        let f = f.with_kernel(RobustKernel::cauchy(0.5).unwrap());
-        check_factor_jacobians(&f, &v, 1e-6, 1e-6).map_err(TestCaseError::fail)?;
+        // Robust kernels do not enter a factor's own Jacobians: the optimiser weights them
+        // (its unit test `the_gradient_is_the_derivative_of_the_robust_cost`).
     }
 
     #[test]
@@ -45,9 +45,12 @@ proptest! {
     }
 
     #[test]
-    fn priors(a in st::se3(5.0), b in st::se2(5.0), xi in st::twist3(1.0), zeta in st::twist2(1.0), p in st::vector2(5.0)) {
+    fn priors(a in st::se3(5.0), b in st::se2(5.0), xi in st::twist3(1.0), zeta in st::twist2(1.0), p in st::vector2(5.0), q in st::vector3(5.0)) {
         let mut v = Values::new();
         let (k3, k2, kp) = (Key::<Se3>::new(b'x', 0), Key::<Se2>::new(b'y', 0), Key::<Vector2<f64>>::new(b'l', 0));
+        let kq = Key::<Vector3<f64>>::new(b'm', 0);
+        v.insert(kq, q).unwrap();
+        check_factor_jacobians(&PriorFactor::new(kq, Vector3::new(1.0, 2.0, -1.0), info(3)).unwrap(), &v, 1e-6, 1e-6).map_err(TestCaseError::fail)?;
         v.insert(k3, a.compose(&Se3::exp(&(xi * 0.3)))).unwrap();
         v.insert(k2, b.compose(&Se2::exp(&(zeta * 0.3)))).unwrap();
         v.insert(kp, p).unwrap();

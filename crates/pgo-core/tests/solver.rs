@@ -1,7 +1,7 @@
 //! The optimiser on synthetic graphs with known truth: noise-free graphs are recovered,
 //! solutions move rigidly with the initial guess (gauge invariance), LM never accepts a step
-//! that raises the cost (with or without its step extension), results do not depend on the
-//! thread count, and bad problems are errors.
+//! that raises the cost (with or without its step extension), every termination reason is
+//! reported, results do not depend on the thread count, and bad problems are errors.
 
 use nalgebra::{DMatrix, Vector2, Vector6};
 use pgo_core::{
@@ -177,10 +177,11 @@ fn solutions_move_with_a_rigidly_moved_initial_guess() {
 
 #[test]
 fn lm_never_accepts_a_step_that_raises_the_cost() {
-    let truth = helix(50);
+    let mut rejected = [0; 2];
     for seed in 0..4 {
-        // Large noise and a poor guess make many trials fail; a robust kernel adds curvature.
-        let (mut g, mut v) = graph3(&truth, 0.3, 0.8, 10 + seed);
+        // Large noise, a dead-reckoned guess and a robust loop edge that is far off: trials
+        // fail, and a rejected trial whose step were kept would show as a rise in the cost.
+        let (mut g, v0) = cylinder(200, 0.3, 10 + seed);
         let key = |i: usize| Key::<Se3>::new(b'x', i as u32);
         g.add(
             BetweenFactor::new(
@@ -192,15 +193,23 @@ fn lm_never_accepts_a_step_that_raises_the_cost() {
             .unwrap()
             .with_kernel(RobustKernel::cauchy(1.0).unwrap()),
         );
-        let report = optimizer(Method::LevenbergMarquardt).run(&g, &mut v).unwrap();
-        let mut prev = report.initial_cost;
-        for it in &report.log {
-            assert!(it.cost <= prev, "seed {seed}: cost rose from {prev} to {}", it.cost);
-            prev = it.cost;
+        // pgo-core's damping (Nielsen's) and GTSAM's (÷10 / ×10 from 1e-5).
+        for (k, options) in
+            [OptimizerOptions::default(), OptimizerOptions::gtsam()].into_iter().enumerate()
+        {
+            let mut v = v0.clone();
+            let report = Optimizer::new(options).with_fixed([key(0).id()]).run(&g, &mut v).unwrap();
+            let mut prev = report.initial_cost;
+            for it in &report.log {
+                assert!(it.cost <= prev, "seed {seed}: cost rose from {prev} to {}", it.cost);
+                prev = it.cost;
+                rejected[k] += it.rejected;
+            }
+            assert_eq!(prev, report.final_cost);
+            assert!((g.cost(&v).unwrap() - report.final_cost).abs() <= 1e-12 * report.final_cost);
         }
-        assert_eq!(prev, report.final_cost);
-        assert!((g.cost(&v).unwrap() - report.final_cost).abs() <= 1e-12 * report.final_cost);
     }
+    assert!(rejected.iter().all(|&r| r > 0), "no trial was rejected: {rejected:?}");
 }
 
 #[test]
@@ -310,4 +319,51 @@ fn lm_step_extension_only_lowers_the_cost_and_can_be_turned_off() {
     assert!(extended.iterations < plain.iterations);
     let rel = (extended.final_cost - plain.final_cost).abs() / plain.final_cost;
     assert!(rel < 1e-6, "{} vs {}", extended.final_cost, plain.final_cost);
+}
+
+#[test]
+fn every_termination_reason_is_reported() {
+    use slam_core::stages::Termination;
+    let truth = helix(40);
+    let run = |noise: f64, options: OptimizerOptions| {
+        let (g, mut v) = graph3(&truth, noise, 0.2, 21);
+        Optimizer::new(options).with_fixed([Key::<Se3>::new(b'x', 0).id()]).run(&g, &mut v).unwrap()
+    };
+    for method in [Method::LevenbergMarquardt, Method::GaussNewton, Method::Dogleg] {
+        let base = OptimizerOptions { method, ..Default::default() };
+        // Exact measurements: the gradient vanishes at the truth (the cost reaches 1e-20 or
+        // so first, so the absolute test is off here).
+        let r = run(0.0, OptimizerOptions { absolute_decrease_tolerance: 0.0, ..base.clone() });
+        assert_eq!(r.termination, Termination::Gradient, "{method:?}: {r:?}");
+        assert!(r.converged());
+        // Noisy: the cost stops falling, relatively ...
+        let r = run(0.05, base.clone());
+        assert_eq!(r.termination, Termination::RelativeDecrease, "{method:?}: {r:?}");
+        assert!(r.converged());
+        // ... or absolutely, when the relative test is off.
+        let options = OptimizerOptions {
+            relative_decrease_tolerance: 0.0,
+            absolute_decrease_tolerance: 1e-3,
+            ..base.clone()
+        };
+        let r = run(0.05, options);
+        assert_eq!(r.termination, Termination::AbsoluteDecrease, "{method:?}: {r:?}");
+        assert!(r.converged());
+        // The iteration limit: not converged.
+        let r = run(0.05, OptimizerOptions { max_iterations: 1, ..base.clone() });
+        assert_eq!(r.termination, Termination::MaxIterations, "{method:?}: {r:?}");
+        assert_eq!(r.iterations, 1);
+        assert!(!r.converged());
+    }
+    // LM with every tolerance off ends when no trial lowers the cost any more: not converged.
+    let options = OptimizerOptions {
+        relative_decrease_tolerance: 0.0,
+        absolute_decrease_tolerance: 0.0,
+        gradient_tolerance: 0.0,
+        max_iterations: 1000,
+        ..Default::default()
+    };
+    let r = run(0.05, options);
+    assert_eq!(r.termination, Termination::NoDecrease, "{r:?}");
+    assert!(!r.converged());
 }

@@ -1247,6 +1247,7 @@ fn evaluate_into(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use slam_core::graph::RobustKernel;
 
     /// A seeded generator of values in `[-1, 1)` (SplitMix64), for reproducible random inputs.
     pub(super) struct Random(u64);
@@ -1270,6 +1271,141 @@ mod tests {
                 std::cmp::Ordering::Equal => 1.5 + self.next(),
                 std::cmp::Ordering::Greater => 0.0,
             })
+        }
+    }
+
+    /// A graph of every factor kind (SE(3) and SE(2) between, priors on SE(3) and ℝ³, 3-D and
+    /// 2-D point observations, range-bearing) with `kernel` on every factor and the `i`-th
+    /// factor's information scaled by `scales[i]` (all 1 when `scales` is empty), its values,
+    /// and the keys to hold fixed. Measurements are off by up to about one unit, so residuals
+    /// reach every kernel's outer part.
+    fn robust_test_graph(
+        kernel: RobustKernel,
+        scales: &[f64],
+    ) -> (FactorGraph, Values, BTreeSet<KeyId>) {
+        use crate::{BetweenFactor, PointObservationFactor, PriorFactor, RangeBearingFactor};
+        use nalgebra::{Vector2, Vector3, Vector6};
+        use slam_core::graph::{Key, NoiseModel};
+        use slam_core::{LieGroup, Se2, Se3};
+
+        let mut rng = Random::new(11);
+        let mut next_scale = scales.iter().copied().chain(std::iter::repeat(1.0));
+        let mut info = |n: usize, rng: &mut Random| {
+            let u = rng.upper(n);
+            NoiseModel::from_information(u.transpose() * u * next_scale.next().unwrap()).unwrap()
+        };
+        let twist6 = |rng: &mut Random, s: f64| Vector6::from_fn(|_, _| s * rng.next());
+        let twist3 = |rng: &mut Random, s: f64| Vector3::from_fn(|_, _| s * rng.next());
+        let x = |i: u32| Key::<Se3>::new(b'x', i);
+        let y = |i: u32| Key::<Se2>::new(b'y', i);
+        let (l3, l2) = (Key::<Vector3<f64>>::new(b'l', 0), Key::<Vector2<f64>>::new(b'm', 0));
+        let mut values = Values::new();
+        for i in 0..4 {
+            values.insert(x(i), Se3::exp(&twist6(&mut rng, 2.0))).unwrap();
+            values.insert(y(i), Se2::exp(&twist3(&mut rng, 2.0))).unwrap();
+        }
+        values.insert(l3, Vector3::new(1.0, -2.0, 0.5)).unwrap();
+        values.insert(l2, Vector2::new(3.0, 1.0)).unwrap();
+        let mut graph = FactorGraph::new();
+        for (i, j) in [(0, 1), (1, 2), (2, 3), (0, 3)] {
+            let z3 = values.get(x(i)).unwrap().between(values.get(x(j)).unwrap());
+            let z3 = z3.compose(&Se3::exp(&twist6(&mut rng, 0.8)));
+            let f = BetweenFactor::new(x(i), x(j), z3, info(6, &mut rng)).unwrap();
+            graph.add(f.with_kernel(kernel));
+            let z2 = values.get(y(i)).unwrap().between(values.get(y(j)).unwrap());
+            let z2 = z2.compose(&Se2::exp(&twist3(&mut rng, 0.8)));
+            let f = BetweenFactor::new(y(i), y(j), z2, info(3, &mut rng)).unwrap();
+            graph.add(f.with_kernel(kernel));
+        }
+        let z = Se3::exp(&twist6(&mut rng, 1.0));
+        graph.add(PriorFactor::new(x(1), z, info(6, &mut rng)).unwrap().with_kernel(kernel));
+        let z = Vector3::new(0.5, 0.5, 0.5);
+        graph.add(PriorFactor::new(l3, z, info(3, &mut rng)).unwrap().with_kernel(kernel));
+        let z = Vector3::new(0.3, -0.2, 1.0);
+        let f = PointObservationFactor::new(x(2), l3, z, info(3, &mut rng)).unwrap();
+        graph.add(f.with_kernel(kernel));
+        let z = Vector2::new(0.3, -0.2);
+        let f = PointObservationFactor::new(y(2), l2, z, info(2, &mut rng)).unwrap();
+        graph.add(f.with_kernel(kernel));
+        let f = RangeBearingFactor::new(y(3), l2, 2.0, 0.4, info(2, &mut rng)).unwrap();
+        graph.add(f.with_kernel(kernel));
+        (graph, values, [x(0).id(), y(0).id()].into())
+    }
+
+    /// The assembled gradient `g = Σ w JᵀΩr` of `graph` at `values`.
+    fn assembled_gradient(
+        graph: &FactorGraph,
+        values: &Values,
+        fixed: &BTreeSet<KeyId>,
+    ) -> Vec<f64> {
+        let structure = Structure::new(graph, values, fixed).unwrap();
+        let options = OptimizerOptions::default();
+        let mut engine = Engine::new(graph, &structure, &options);
+        engine.linearize(values).unwrap();
+        engine.gradient.clone()
+    }
+
+    /// For the kernels whose weight is `ρ'(s)` (all but DCS), the assembled gradient is the
+    /// derivative of the robust cost `½ Σ ρ(rᵀΩr)` along every tangent coordinate (central
+    /// differences through the optimiser's own retraction), for every factor kind: the
+    /// weights enter where theory.md §E.4 puts them.
+    #[test]
+    fn the_gradient_is_the_derivative_of_the_robust_cost() {
+        let kernels = [
+            RobustKernel::none(),
+            RobustKernel::huber(0.7).unwrap(),
+            RobustKernel::cauchy(0.7).unwrap(),
+            RobustKernel::geman_mcclure(0.7).unwrap(),
+        ];
+        for (k, kernel) in kernels.into_iter().enumerate() {
+            let (graph, values, fixed) = robust_test_graph(kernel, &[]);
+            let gradient = assembled_gradient(&graph, &values, &fixed);
+            let structure = Structure::new(&graph, &values, &fixed).unwrap();
+            let options = OptimizerOptions::default();
+            let mut engine = Engine::new(&graph, &structure, &options);
+            let mut moved = values.clone();
+            let h = 1e-6;
+            for c in 0..structure.n {
+                let mut delta = vec![0.0; structure.n];
+                delta[c] = h;
+                engine.retract_into(&values, &delta, 1.0, &mut moved).unwrap();
+                let plus = engine.cost(&moved).unwrap();
+                engine.retract_into(&values, &delta, -1.0, &mut moved).unwrap();
+                let minus = engine.cost(&moved).unwrap();
+                let numeric = (plus - minus) / (2.0 * h);
+                assert!(
+                    (numeric - gradient[c]).abs() <= 1e-6 * (1.0 + gradient[c].abs()),
+                    "kernel {k}, coordinate {c}: analytic {} against numeric {numeric}",
+                    gradient[c]
+                );
+            }
+            assert!(gradient.iter().any(|g| g.abs() > 1e-3), "kernel {k}: a trivial gradient");
+        }
+    }
+
+    /// DCS scales each error by `σ = min(1, 2Φ/(Φ + s))` (g2o's `RobustKernelDCS`): its
+    /// gradient is that of plain least squares with each factor's `Ω` multiplied by `σ²`
+    /// (not the derivative of its cost `½ σ² s`, by definition).
+    #[test]
+    fn dcs_scales_each_information_by_its_sigma_squared() {
+        let phi = 0.7;
+        let (plain, values, fixed) = robust_test_graph(RobustKernel::none(), &[]);
+        let scales: Vec<f64> = plain
+            .factors()
+            .iter()
+            .map(|f| {
+                let s = 2.0 * slam_core::graph::cost(f.as_ref(), &values).unwrap();
+                let sigma = (2.0 * phi / (phi + s)).min(1.0);
+                sigma * sigma
+            })
+            .collect();
+        assert!(scales.iter().any(|&w| w < 0.5), "some residual in DCS's outer part: {scales:?}");
+        let (dcs, _, _) = robust_test_graph(RobustKernel::dcs(phi).unwrap(), &[]);
+        let (scaled, _, _) = robust_test_graph(RobustKernel::none(), &scales);
+        let a = assembled_gradient(&dcs, &values, &fixed);
+        let b = assembled_gradient(&scaled, &values, &fixed);
+        for (c, (a, b)) in a.iter().zip(&b).enumerate() {
+            assert!((a - b).abs() <= 1e-9 * (1.0 + b.abs()), "coordinate {c}: {a} against {b}");
         }
     }
 
