@@ -3,7 +3,8 @@
 //! One measurement run. For each file it re-runs itself as a child process (`--file PATH`) so
 //! that the child's peak resident memory (`VmHWM`) belongs to that file alone; the child parses
 //! the file, builds the problem, times `Optimizer::run` (Levenberg–Marquardt, default options,
-//! the file's own initial guess or the odometry/spanning-tree guess), then again as GTSAM's LM
+//! the file's own initial guess or the odometry/spanning-tree guess; `peak_rss_mb` is read
+//! here, so it covers reading, building and this run), then again as GTSAM's LM
 //! (`gtsam_stopping`: `OptimizerOptions::gtsam()`, GTSAM's stopping rule and λ schedule, as
 //! `pgo_gtsam.py` runs GTSAM), then SE-Sync's certified solve (`sesync`: its optimum, the certificate and
 //! the time; `null` for graphs with landmarks), and prints one JSON line.
@@ -65,6 +66,8 @@ fn run_file(path: &Path) -> Result<String, String> {
         Ok((report, start.elapsed().as_secs_f64()))
     };
     let (report, optimize_s) = run(OptimizerOptions::default())?;
+    // The peak of reading, building and the default optimisation, before the other runs.
+    let peak_rss_mb = peak_rss_mb();
     let (same_rule, same_rule_s) = run(gtsam_stopping())?;
     let sesync = match SeSyncProblem::from_g2o(&g) {
         Ok(p) => {
@@ -100,7 +103,7 @@ fn run_file(path: &Path) -> Result<String, String> {
         same_rule.final_cost,
         same_rule.iterations,
         same_rule.analysis_s,
-        peak_rss_mb()
+        peak_rss_mb
     ))
 }
 

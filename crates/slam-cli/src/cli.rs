@@ -123,7 +123,8 @@ pub(crate) struct OptimizeArgs {
     #[arg(long)]
     pub(crate) marginals: Option<PathBuf>,
     /// How EDGE_SE3:QUAT information is read: gtsam (GTSAM 4.3's readG2o: re-ordered, not
-    /// rescaled) or g2o (g2o's quaternion-error meaning, converted exactly).
+    /// rescaled) or g2o (g2o's quaternion-error meaning: rotation blocks /4, cross blocks /2,
+    /// the weighting of g2o's [t; q_xyz] error to first order; the residual stays the SE(3) log).
     #[arg(long, value_enum, default_value = "gtsam")]
     pub(crate) g2o_semantics: G2oSemantics,
     /// Replace a non-positive-definite information matrix by the nearest positive-definite one
