@@ -6,8 +6,8 @@
 use core::marker::PhantomData;
 
 use nalgebra::{
-    DMatrixViewMut, DVectorViewMut, Matrix2, Matrix2x3, Point2, Point3, SMatrix, SVector, Vector2,
-    Vector3,
+    DMatrixViewMut, DVectorViewMut, Matrix2, Matrix2x3, Matrix3, Point2, Point3, SMatrix, SVector,
+    Vector2, Vector3,
 };
 use slam_core::graph::{Factor, Key, KeyId, NoiseModel, RobustKernel, Values, Variable};
 use slam_core::{FactorError, LieGroup, Se2};
@@ -99,6 +99,92 @@ impl<G: LieGroup<N> + Variable, const N: usize> Factor for BetweenFactor<G, N> {
                 copy_block(&mut j[0], &(j_iz * self.measured_inverse_adjoint));
                 copy_block(&mut j[1], &j_j);
             }
+        }
+        Ok(())
+    }
+    fn noise_model(&self) -> &NoiseModel {
+        &self.noise
+    }
+    fn robust_kernel(&self) -> RobustKernel {
+        self.kernel
+    }
+}
+
+/// g2o's `EdgeSE3` error: `r = [t; q_xyz]` of `Δ = Z⁻¹ X_i⁻¹ X_j`, the translation and the
+/// vector part of the unit quaternion of `Δ` taken with `q_w ≥ 0` (g2o's `toVectorMQT`), so
+/// that with the file's information matrix `M` (in `(x, y, z, q_x, q_y, q_z)` order, as the
+/// `EDGE_SE3:QUAT` line holds it) the factor's `rᵀ M r` is g2o's own χ² term for the edge.
+///
+/// [`BetweenFactor`] on SE(3) uses the SE(3) logarithm instead (GTSAM's error): the two agree
+/// to first order (`q_xyz ≈ φ/2`, the log's translation part `≈ t`), so they have different
+/// optima on noisy graphs. This factor reproduces g2o's cost; the variables, their retraction
+/// and the tangent order `[ω; v]` stay the project's.
+///
+/// Jacobians with right perturbations `X ← X Exp(ξ)`: with `Δ = (R, t)` and `q = (w, u)`,
+/// `∂r/∂ξ_j = M_Δ = [0, R; ½(w I + u^), 0]` and `∂r/∂ξ_i = −M_Δ · Ad(X_j⁻¹ X_i)`. The sign
+/// normalisation makes `r` jump where `w` changes sign (a relative rotation of π), as g2o's does.
+#[derive(Clone, Debug)]
+pub struct QuaternionErrorBetweenFactor {
+    keys: [KeyId; 2],
+    measured_inverse: slam_core::Se3,
+    noise: NoiseModel,
+    kernel: RobustKernel,
+}
+
+impl QuaternionErrorBetweenFactor {
+    /// The edge `from → to` with measurement `from_T_to` and the information of the residual
+    /// `[t; q_xyz]` (6-dimensional). Errors if the noise model has another dimension.
+    pub fn new(
+        from: Key<slam_core::Se3>,
+        to: Key<slam_core::Se3>,
+        measured: slam_core::Se3,
+        noise: NoiseModel,
+    ) -> Result<Self, FactorError> {
+        check_dim(&noise, 6)?;
+        Ok(Self {
+            keys: [from.id(), to.id()],
+            measured_inverse: measured.inverse(),
+            noise,
+            kernel: RobustKernel::none(),
+        })
+    }
+    /// The same factor with a robust kernel.
+    pub fn with_kernel(mut self, kernel: RobustKernel) -> Self {
+        self.kernel = kernel;
+        self
+    }
+}
+
+impl Factor for QuaternionErrorBetweenFactor {
+    fn keys(&self) -> &[KeyId] {
+        &self.keys
+    }
+    fn residual_dim(&self) -> usize {
+        6
+    }
+    fn evaluate(
+        &self,
+        values: &Values,
+        mut residual: DVectorViewMut<'_, f64>,
+        jacobians: Option<&mut [DMatrixViewMut<'_, f64>]>,
+    ) -> Result<(), FactorError> {
+        use nalgebra::Matrix6;
+        let xi = values.get(Key::<slam_core::Se3>::from_id(self.keys[0]))?;
+        let xj = values.get(Key::<slam_core::Se3>::from_id(self.keys[1]))?;
+        let delta = self.measured_inverse.compose(&xi.between(xj));
+        let q = delta.rotation().to_quaternion();
+        let q = if q.w < 0.0 { -q.into_inner() } else { q.into_inner() };
+        let (w, u) = (q.w, q.imag());
+        let t = delta.translation();
+        residual.copy_from(&nalgebra::Vector6::new(t.x, t.y, t.z, u.x, u.y, u.z));
+        if let Some(j) = jacobians {
+            let mut m = Matrix6::zeros();
+            m.fixed_view_mut::<3, 3>(0, 3).copy_from(delta.rotation().matrix());
+            let dq = (Matrix3::identity() * w + u.cross_matrix()) * 0.5;
+            m.fixed_view_mut::<3, 3>(3, 0).copy_from(&dq);
+            let ad = xj.between(xi).adjoint();
+            copy_block(&mut j[0], &(-(m * ad)));
+            copy_block(&mut j[1], &m);
         }
         Ok(())
     }

@@ -12,8 +12,11 @@ pub mod sesync;
 pub mod solver;
 
 pub use error::PgoError;
-pub use factors::{BetweenFactor, PointObservationFactor, PriorFactor, RangeBearingFactor};
-pub use problem::Problem;
+pub use factors::{
+    BetweenFactor, PointObservationFactor, PriorFactor, QuaternionErrorBetweenFactor,
+    RangeBearingFactor,
+};
+pub use problem::{Problem, Se3EdgeError};
 pub use solver::{
     IterationInfo, LambdaSchedule, Marginals, MarginalsTiming, Method, Optimizer, OptimizerOptions,
     Report, marginal_covariances,

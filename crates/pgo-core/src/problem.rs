@@ -2,7 +2,7 @@
 //!
 //! Poses are keyed `x<id>` and landmarks `l<id>` with the g2o vertex id as index. Edges become
 //! [`BetweenFactor`]s and [`PointObservationFactor`]s with the edge's information and the chosen
-//! robust kernel. The gauge is the file's `FIX` set; a file without `FIX` gets its lowest-id
+//! robust kernel (3-D edges optionally g2o's own error, [`Se3EdgeError`]). The gauge is the file's `FIX` set; a file without `FIX` gets its lowest-id
 //! pose fixed (what GTSAM's reference script does with a tight prior on the first pose).
 
 use std::collections::BTreeSet;
@@ -12,7 +12,7 @@ use slam_core::graph::{FactorGraph, Key, KeyId, NoiseModel, RobustKernel, Values
 use slam_core::{Se2, Se3};
 
 use crate::error::PgoError;
-use crate::factors::{BetweenFactor, PointObservationFactor};
+use crate::factors::{BetweenFactor, PointObservationFactor, QuaternionErrorBetweenFactor};
 use crate::g2o::{EdgeKind, G2oGraph, Vertex};
 
 /// The key of pose `id`.
@@ -41,10 +41,32 @@ fn noise(information: DMatrix<f64>, line: usize) -> Result<NoiseModel, PgoError>
         .map_err(|e| PgoError::Input(format!("line {line}: information matrix: {e}")))
 }
 
+/// The error an `EDGE_SE3:QUAT` edge becomes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Se3EdgeError {
+    /// The SE(3) logarithm ([`BetweenFactor`], GTSAM's error) with the edge's information as
+    /// it was read ([`crate::g2o::QuaternionSemantics`]): the project's default.
+    #[default]
+    Log,
+    /// g2o's own `EdgeSE3` error `[t; q_xyz]` ([`QuaternionErrorBetweenFactor`]) with the
+    /// file's information matrix as the line holds it (whatever the reading semantics: the
+    /// conversion is undone exactly), so that the cost is g2o's `χ²/2` on the same graph.
+    G2o,
+}
+
 impl Problem {
-    /// Builds the problem; every edge's vertices must exist (run
+    /// Builds the problem with [`Se3EdgeError::Log`]; every edge's vertices must exist (run
     /// [`crate::g2o::complete_initial_guess`] first for files without vertices).
     pub fn from_g2o(g: &G2oGraph, kernel: RobustKernel) -> Result<Self, PgoError> {
+        Self::from_g2o_with(g, kernel, Se3EdgeError::Log)
+    }
+
+    /// As [`Self::from_g2o`], with `se3_error` choosing the error of the 3-D edges.
+    pub fn from_g2o_with(
+        g: &G2oGraph,
+        kernel: RobustKernel,
+        se3_error: Se3EdgeError,
+    ) -> Result<Self, PgoError> {
         let mut values = Values::new();
         for (id, v) in &g.vertices {
             match v {
@@ -82,15 +104,25 @@ impl Problem {
                     graph.add(f.with_kernel(kernel));
                 }
                 EdgeKind::Se3 { from, to, measurement, information } => {
-                    let n =
-                        noise(DMatrix::from_column_slice(6, 6, information.as_slice()), e.line)?;
-                    let f = BetweenFactor::new(
-                        Key::<Se3>::from_id(pose_key(*from)),
-                        Key::from_id(pose_key(*to)),
-                        *measurement,
-                        n,
-                    )?;
-                    graph.add(f.with_kernel(kernel));
+                    let (from, to) =
+                        (Key::<Se3>::from_id(pose_key(*from)), Key::from_id(pose_key(*to)));
+                    match se3_error {
+                        Se3EdgeError::Log => {
+                            let n = noise(
+                                DMatrix::from_column_slice(6, 6, information.as_slice()),
+                                e.line,
+                            )?;
+                            let f = BetweenFactor::new(from, to, *measurement, n)?;
+                            graph.add(f.with_kernel(kernel));
+                        }
+                        Se3EdgeError::G2o => {
+                            let file = g.quaternion_semantics.se3_information_to_file(information);
+                            let n =
+                                noise(DMatrix::from_column_slice(6, 6, file.as_slice()), e.line)?;
+                            let f = QuaternionErrorBetweenFactor::new(from, to, *measurement, n)?;
+                            graph.add(f.with_kernel(kernel));
+                        }
+                    }
                 }
                 EdgeKind::Se2Xy { pose, point, measurement, information } => {
                     let n =

@@ -2,11 +2,12 @@
 //! (the fixture `fixtures/gtsam_lm.json`, made by `tools/reference-fixtures/pgo_gtsam_all.py`):
 //! from the same initial guess the final cost must equal GTSAM's to a relative 1e-6 or be lower;
 //! from the chordal initialisation it must be no higher than from odometry, and below GTSAM's
-//! local minimum on torus3D.
+//! local minimum on torus3D. With g2o's own 3-D error the costs are g2o's (g2opy 2.3.0, the
+//! fixture `fixtures/g2o_lm.json`, made by `tools/reference-fixtures/pgo_g2o_all.py`).
 
 use pgo_core::g2o::{ReadOptions, read_g2o_file};
 use pgo_core::init::{InitMode, initialize};
-use pgo_core::{Optimizer, OptimizerOptions, Problem};
+use pgo_core::{Optimizer, OptimizerOptions, Problem, Se3EdgeError};
 use serde_json::Value;
 use slam_core::graph::RobustKernel;
 
@@ -198,5 +199,57 @@ fn real_graphs_give_the_same_bits_whatever_the_thread_count() {
                 }
             }
         }
+    }
+}
+
+/// With g2o's own `EdgeSE3` error (`Se3EdgeError::G2o`), pgo-core's cost is g2o's `χ²/2` on
+/// every 3-D file (the fixture `fixtures/g2o_lm.json`, made by
+/// `tools/reference-fixtures/pgo_g2o_all.py` with g2opy 2.3.0): at the file's vertices to a
+/// relative 1e-12, and after LM equal to g2o's LM optimum to a relative 1e-6 or lower.
+#[test]
+fn g2o_error_gives_g2os_own_costs() {
+    let dir = match slam_testkit::dataset("g2o") {
+        Ok(root) => root,
+        Err(skip) => return eprintln!("{skip}"),
+    };
+    let fx: Value = serde_json::from_str(include_str!("fixtures/g2o_lm.json")).expect("fixture");
+    let files = fx["files"].as_array().expect("files");
+    assert_eq!(files.len(), 5);
+    for f in files {
+        let name = f["file"].as_str().expect("name");
+        let g = read_g2o_file(dir.join(name), &ReadOptions::default()).expect("parses");
+        let mut p =
+            Problem::from_g2o_with(&g, RobustKernel::none(), Se3EdgeError::G2o).expect("problem");
+        // g2o with the file's quaternions normalised, as pgo-core reads them (the fixture
+        // script's docs: g2opy itself does not normalise them).
+        let f = &f["normalised"];
+        assert_eq!(p.fixed.len(), f["fixed"].as_array().expect("fixed").len(), "{name}");
+        let g2o_initial = f["chi2_initial"].as_f64().expect("initial") / 2.0;
+        let g2o_final = f["chi2_final"].as_f64().expect("final") / 2.0;
+        let initial = p.graph.cost(&p.values).expect("cost");
+        let opt = Optimizer::new(OptimizerOptions {
+            max_iterations: 300,
+            relative_decrease_tolerance: 1e-10,
+            ..Default::default()
+        })
+        .with_fixed(p.fixed.iter().copied());
+        let r = opt.run(&p.graph, &mut p.values).expect("optimises");
+        eprintln!(
+            "{name}: initial {initial:.15e} (g2o {g2o_initial:.15e}), final {:.12e} in {} \
+             iterations (converged {}); g2o {g2o_final:.12e} in {}",
+            r.final_cost,
+            r.iterations,
+            r.converged(),
+            f["iterations"]
+        );
+        assert!(
+            (initial - g2o_initial).abs() <= 1e-12 * g2o_initial,
+            "{name}: initial cost {initial} against g2o's {g2o_initial}"
+        );
+        assert!(
+            r.final_cost <= g2o_final * (1.0 + 1e-6),
+            "{name}: {} above g2o's {g2o_final}",
+            r.final_cost
+        );
     }
 }

@@ -2,7 +2,10 @@
 //! states drawn from slam-testkit's bounded strategies (tiny, generic and near-π rotations).
 
 use nalgebra::{DMatrix, Vector2, Vector3};
-use pgo_core::{BetweenFactor, PointObservationFactor, PriorFactor, RangeBearingFactor};
+use pgo_core::{
+    BetweenFactor, PointObservationFactor, PriorFactor, QuaternionErrorBetweenFactor,
+    RangeBearingFactor,
+};
 use proptest::prelude::*;
 use slam_core::graph::{Key, NoiseModel, Values};
 use slam_core::{LieGroup, Se2, Se3};
@@ -32,6 +35,18 @@ proptest! {
         check_factor_jacobians(&f, &v, 1e-6, 1e-6).map_err(TestCaseError::fail)?;
         // Robust kernels do not enter a factor's own Jacobians: the optimiser weights them
         // (its unit test `the_gradient_is_the_derivative_of_the_robust_cost`).
+    }
+
+    #[test]
+    fn quaternion_error_between_se3(a in st::se3(5.0), z in st::se3(3.0), xi in st::twist3(1.0)) {
+        let (ki, kj) = (Key::<Se3>::new(b'x', 0), Key::<Se3>::new(b'x', 1));
+        let mut v = Values::new();
+        v.insert(ki, a).unwrap();
+        // Relative rotations up to about 1 rad: away from q_w = 0, where g2o's sign
+        // normalisation makes the residual jump.
+        v.insert(kj, a.compose(&z).compose(&Se3::exp(&(xi * 0.3)))).unwrap();
+        let f = QuaternionErrorBetweenFactor::new(ki, kj, z, info(6)).unwrap();
+        check_factor_jacobians(&f, &v, 1e-6, 1e-6).map_err(TestCaseError::fail)?;
     }
 
     #[test]

@@ -25,7 +25,8 @@ pub enum QuaternionSemantics {
     /// whose vector part is `q_xyz = sin(‖φ‖/2) φ/‖φ‖ ≈ φ/2`. The matrix weighting the rotation
     /// vector to first order (at zero error) is then
     /// `Ω_φφ = M_qq / 4`, `Ω_φt = M_qt / 2`, `Ω_tφ = M_tq / 2`, `Ω_tt = M_tt`,
-    /// so that `[φ; t]ᵀ Ω [φ; t] = [t; φ/2]ᵀ M [t; φ/2]`.
+    /// so that `[φ; t]ᵀ Ω [φ; t] = [t; φ/2]ᵀ M [t; φ/2]`. For g2o's cost itself (its error,
+    /// with `M` as it stands) see [`Se3EdgeError::G2o`](crate::Se3EdgeError::G2o).
     G2o,
 }
 
