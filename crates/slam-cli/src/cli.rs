@@ -127,6 +127,11 @@ pub(crate) struct OptimizeArgs {
     /// the weighting of g2o's [t; q_xyz] error to first order; the residual stays the SE(3) log).
     #[arg(long, value_enum, default_value = "gtsam")]
     pub(crate) g2o_semantics: G2oSemantics,
+    /// The error of EDGE_SE3:QUAT edges: log (the SE(3) logarithm, GTSAM's BetweenFactor) or
+    /// g2o (g2o's EdgeSE3 error [t; q_xyz] with the file's information as the line holds it,
+    /// whatever --g2o-semantics says: the cost is g2o's chi2 / 2 on the same graph).
+    #[arg(long, value_enum, default_value = "log")]
+    pub(crate) se3_error: Se3Error,
     /// Replace a non-positive-definite information matrix by the nearest positive-definite one
     /// (counted in pd_repairs) instead of failing.
     #[arg(long)]
@@ -140,6 +145,15 @@ pub(crate) enum Preset {
     PgoCore,
     /// GTSAM 4.3's LM defaults (`OptimizerOptions::gtsam`).
     Gtsam,
+}
+
+/// The error of 3-D edges.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub(crate) enum Se3Error {
+    /// The SE(3) logarithm (`Se3EdgeError::Log`).
+    Log,
+    /// g2o's `EdgeSE3` error (`Se3EdgeError::G2o`).
+    G2o,
 }
 
 /// How the 3-D information of a g2o file is read.

@@ -8,11 +8,11 @@ use pgo_core::g2o::{
 };
 use pgo_core::init::{InitMode as PgoInit, initialize};
 use pgo_core::sesync::{self, SeSyncOptions, SeSyncProblem};
-use pgo_core::{Marginals, Method, Optimizer, OptimizerOptions, Problem};
+use pgo_core::{Marginals, Method, Optimizer, OptimizerOptions, Problem, Se3EdgeError};
 use serde_json::json;
 use slam_core::{LieGroup, Se2, Se3};
 
-use crate::cli::{G2oSemantics, InitMode, OptimizeArgs, Preset, SolverKind};
+use crate::cli::{G2oSemantics, InitMode, OptimizeArgs, Preset, Se3Error, SolverKind};
 
 /// Runs the command; returns the JSON report.
 pub(crate) fn run(args: &OptimizeArgs) -> Result<serde_json::Value> {
@@ -34,7 +34,11 @@ pub(crate) fn run(args: &OptimizeArgs) -> Result<serde_json::Value> {
     )
     .with_context(|| format!("initial guess for {}", args.input.display()))?;
     let certificate = if args.certify { Some(certify(&mut graph)?) } else { None };
-    let mut problem = Problem::from_g2o(&graph, args.robust)
+    let se3_error = match args.se3_error {
+        Se3Error::Log => Se3EdgeError::Log,
+        Se3Error::G2o => Se3EdgeError::G2o,
+    };
+    let mut problem = Problem::from_g2o_with(&graph, args.robust, se3_error)
         .with_context(|| format!("building the problem of {}", args.input.display()))?;
     let optimizer = Optimizer::new(OptimizerOptions {
         method: match args.solver {
@@ -106,6 +110,10 @@ pub(crate) fn run(args: &OptimizeArgs) -> Result<serde_json::Value> {
             Preset::Gtsam => "gtsam",
         },
         "robust": args.robust.to_string(),
+        "se3_error": match args.se3_error {
+            Se3Error::Log => "log",
+            Se3Error::G2o => "g2o",
+        },
         "fixed": problem.fixed.len(),
         "pd_repairs": graph.pd_repairs,
         "poses_from_file": guess.poses_from_file,

@@ -131,6 +131,32 @@ fn optimize_reports_malformed_input_with_its_line() {
 }
 
 #[test]
+fn optimize_with_g2os_se3_error_gives_g2os_cost() {
+    // tinyGrid3D at its file vertices: g2o's chi2 (quaternions normalised) is
+    // 213.0643706354569, so the cost is half of it (pgo-core's tests/fixtures/g2o_lm.json).
+    let dir = match slam_testkit::dataset("g2o/3d/tinyGrid3D.g2o") {
+        Ok(root) => root,
+        Err(skip) => return eprintln!("{skip}"),
+    };
+    let file = dir.join("g2o/3d/tinyGrid3D.g2o");
+    let run = |error: &str| -> serde_json::Value {
+        let out = slam(&["optimize", file.to_str().unwrap(), "--se3-error", error, "--json"]);
+        assert!(out.status.success(), "{error}: {}", String::from_utf8_lossy(&out.stderr));
+        serde_json::from_slice(&out.stdout).expect("JSON")
+    };
+    let g2o = run("g2o");
+    assert_eq!(g2o["se3_error"], "g2o");
+    let initial = g2o["initial_cost"].as_f64().unwrap();
+    assert!((initial - 213.0643706354569 / 2.0).abs() <= 1e-12 * initial, "{initial}");
+    let final_cost = g2o["final_cost"].as_f64().unwrap();
+    assert!(final_cost <= 6.727881617021555 / 2.0 * (1.0 + 1e-6), "{final_cost}");
+    // The default is the SE(3) log, GTSAM's error: another cost.
+    let log = run("log");
+    assert_eq!(log["se3_error"], "log");
+    assert!((log["initial_cost"].as_f64().unwrap() - initial).abs() > 1e-3 * initial);
+}
+
+#[test]
 fn optimize_with_the_gtsam_preset_takes_gtsams_iterations() {
     // M3500 from its file guess: GTSAM 4.3's LM takes 5 iterations to 68.95743913407
     // (tests/fixtures/gtsam_lm.json of pgo-core); pgo-core's own defaults take 6.
