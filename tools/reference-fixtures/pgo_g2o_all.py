@@ -65,13 +65,13 @@ def normalise(opt, path):
         v = e.vertices()
         if (v[0].id(), v[1].id()) in edges:
             raise SystemExit(f"{path}: two edges {v[0].id()} -> {v[1].id()}")
-        edges[(v[0].id(), v[1].id())] = [e]
+        edges[(v[0].id(), v[1].id())] = e
     for line in open(path):
         p = line.split()
         if p and p[0] == "VERTEX_SE3:QUAT":
             opt.vertex(int(p[1])).set_estimate(pose(p[2:9]))
         elif p and p[0] == "EDGE_SE3:QUAT":
-            edges[(int(p[1]), int(p[2]))].pop(0).set_measurement(pose(p[3:10]))
+            edges[(int(p[1]), int(p[2]))].set_measurement(pose(p[3:10]))
 
 
 def run(path, normalised):
@@ -83,11 +83,11 @@ def run(path, normalised):
         normalise(opt, path)
     vertices = opt.vertices()
     ids = sorted(vertices)
-    worst = max(
-        float(np.abs(np.array(opt.vertex(i).estimate().rotation_matrix()).T
-                     @ np.array(opt.vertex(i).estimate().rotation_matrix()) - np.eye(3)).max())
-        for i in ids
-    )
+    def orthogonality_error(i):
+        r = np.array(opt.vertex(i).estimate().rotation_matrix())
+        return float(np.abs(r.T @ r - np.eye(3)).max())
+
+    worst = max(orthogonality_error(i) for i in ids)
     fixed = [i for i in ids if opt.vertex(i).fixed()]
     if not fixed:
         opt.vertex(ids[0]).set_fixed(True)

@@ -171,7 +171,8 @@ impl Factor for QuaternionErrorBetweenFactor {
         use nalgebra::Matrix6;
         let xi = values.get(Key::<slam_core::Se3>::from_id(self.keys[0]))?;
         let xj = values.get(Key::<slam_core::Se3>::from_id(self.keys[1]))?;
-        let delta = self.measured_inverse.compose(&xi.between(xj));
+        let relative = xi.between(xj);
+        let delta = self.measured_inverse.compose(&relative);
         let q = delta.rotation().to_quaternion();
         let q = if q.w < 0.0 { -q.into_inner() } else { q.into_inner() };
         let (w, u) = (q.w, q.imag());
@@ -182,7 +183,7 @@ impl Factor for QuaternionErrorBetweenFactor {
             m.fixed_view_mut::<3, 3>(0, 3).copy_from(delta.rotation().matrix());
             let dq = (Matrix3::identity() * w + u.cross_matrix()) * 0.5;
             m.fixed_view_mut::<3, 3>(3, 0).copy_from(&dq);
-            let ad = xj.between(xi).adjoint();
+            let ad = relative.inverse().adjoint();
             copy_block(&mut j[0], &(-(m * ad)));
             copy_block(&mut j[1], &m);
         }

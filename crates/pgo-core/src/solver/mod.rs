@@ -1359,10 +1359,11 @@ mod tests {
         ];
         for (k, kernel) in kernels.into_iter().enumerate() {
             let (graph, values, fixed) = robust_test_graph(kernel, &[]);
-            let gradient = assembled_gradient(&graph, &values, &fixed);
             let structure = Structure::new(&graph, &values, &fixed).unwrap();
             let options = OptimizerOptions::default();
             let mut engine = Engine::new(&graph, &structure, &options);
+            engine.linearize(&values).unwrap();
+            let gradient = engine.gradient.clone();
             let mut moved = values.clone();
             let h = 1e-6;
             for c in 0..structure.n {
