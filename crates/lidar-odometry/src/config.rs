@@ -52,6 +52,26 @@ pub struct IcpConfig {
     /// Floor of the residual standard deviation σ used for the information matrix (m).
     /// Default 0.01.
     pub min_residual_sigma_m: f64,
+    /// The point each target line passes through, from which the point-to-line residual is
+    /// measured (see [`LineAnchor`]). Default [`LineAnchor::Point`] (exact on noise-free
+    /// copies); the odometry's local map uses [`LineAnchor::Mean`].
+    pub line_anchor: LineAnchor,
+}
+
+/// Where a target point's fitted line is anchored: the residual of a source point matched to
+/// target point `q` (normal `n`, fitted to `q`'s neighbourhood `N(q)`) is `nᵀ(T p − a)`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LineAnchor {
+    /// `a = q`, the target point itself: the line through `q` with the fitted normal. Exact
+    /// when target and source are the same noise-free points, but `q`'s own noise along `n`
+    /// enters every residual matched to it.
+    Point,
+    /// `a = mean of N(q)`, the least-squares line of the neighbourhood (the line the normal was
+    /// fitted to passes through the mean): the noise of the target points along the normal is
+    /// averaged over the `k` neighbours (its standard deviation divided by `√k`). Biased at a
+    /// corner, where the neighbourhood is not one line.
+    Mean,
 }
 
 impl Default for IcpConfig {
@@ -68,6 +88,7 @@ impl Default for IcpConfig {
             kernel_scale_m: 0.1,
             degeneracy_eigen_ratio: 0.002,
             min_residual_sigma_m: 0.01,
+            line_anchor: LineAnchor::Point,
         }
     }
 }
@@ -196,7 +217,11 @@ pub struct OdometryConfig {
     /// motion guess (not the constant-velocity prediction); all zero switches it off.
     /// Default `[0.05, 0.05, 0.05]`.
     pub guess_prior_sigmas: [f64; 3],
-    /// The ICP used against the local map.
+    /// The ICP used against the local map. Its defaults differ from [`IcpConfig::default`] in
+    /// two places, both because the local map is many noisy scans of the same walls: lines are
+    /// anchored at their neighbourhood's mean ([`LineAnchor::Mean`]), which averages the map
+    /// points' noise out of every residual, and fitted to 8 neighbours instead of 6 (a
+    /// 0.4 m stretch of wall at the 0.05 m map voxel), which averages more of it.
     pub icp: IcpConfig,
 }
 
@@ -223,7 +248,11 @@ impl Default for OdometryConfig {
             heading_search_resolution_m: 0.1,
             heading_search_sigma_m: 0.1,
             guess_prior_sigmas: [0.05, 0.05, 0.05],
-            icp: IcpConfig::default(),
+            icp: IcpConfig {
+                normal_neighbours: 8,
+                line_anchor: LineAnchor::Mean,
+                ..IcpConfig::default()
+            },
         }
     }
 }

@@ -20,7 +20,7 @@ use nalgebra::{DMatrix, Matrix3, Point2, RowVector3, SymmetricEigen, Vector2, Ve
 use slam_core::stages::Registration;
 use slam_core::{LieGroup, ScanRegistration, Se2};
 
-use crate::config::IcpConfig;
+use crate::config::{IcpConfig, LineAnchor};
 use crate::error::{LidarError, check_finite};
 
 /// Target points with the unit normal of the line through each one's neighbourhood, and a
@@ -32,6 +32,8 @@ use crate::error::{LidarError, check_finite};
 /// `max_line_eigen_ratio`: a corner, a lone point) are left out.
 pub struct LineMap {
     points: Vec<Point2<f64>>,
+    /// A point on each fitted line: the mean of the neighbourhood.
+    anchors: Vec<Point2<f64>>,
     normals: Vec<Vector2<f64>>,
     /// The neighbourhood's extent along the line, `[min, max]` of `dᵀ(qⱼ − q)` (`d` ⟂ `n`).
     extents: Vec<(f64, f64)>,
@@ -44,9 +46,9 @@ impl std::fmt::Debug for LineMap {
     }
 }
 
-/// The line through a set of points: `(unit normal, smallest/largest eigenvalue)` of their
-/// covariance, or `None` for fewer than 2 points or no spread at all.
-fn fit_line(neighbours: &[Point2<f64>]) -> Option<(Vector2<f64>, f64)> {
+/// The least-squares line through a set of points: `(unit normal, smallest/largest eigenvalue
+/// of their covariance, their mean)`, or `None` for fewer than 2 points or no spread at all.
+fn fit_line(neighbours: &[Point2<f64>]) -> Option<(Vector2<f64>, f64, Point2<f64>)> {
     let n = neighbours.len();
     if n < 2 {
         return None;
@@ -68,7 +70,7 @@ fn fit_line(neighbours: &[Point2<f64>]) -> Option<(Vector2<f64>, f64)> {
     }
     // direction of the largest eigenvalue; the normal is perpendicular to it
     let phi = 0.5 * (2.0 * cxy).atan2(cxx - cyy);
-    Some((Vector2::new(-phi.sin(), phi.cos()), l_min.max(0.0) / l_max))
+    Some((Vector2::new(-phi.sin(), phi.cos()), l_min.max(0.0) / l_max, Point2::from(mean)))
 }
 
 fn to_array(p: &Point2<f64>) -> [f64; 2] {
@@ -79,8 +81,13 @@ impl LineMap {
     /// Fits the normals of `points` and indexes the line-like ones.
     pub fn new(points: &[Point2<f64>], config: &IcpConfig) -> Result<Self, LidarError> {
         check_finite("target", points)?;
-        let empty =
-            Self { points: Vec::new(), normals: Vec::new(), extents: Vec::new(), tree: None };
+        let empty = Self {
+            points: Vec::new(),
+            anchors: Vec::new(),
+            normals: Vec::new(),
+            extents: Vec::new(),
+            tree: None,
+        };
         if points.len() < 3 {
             return Ok(empty);
         }
@@ -90,6 +97,7 @@ impl LineMap {
         let r2 = config.normal_radius_m * config.normal_radius_m;
         let mut kept = Vec::with_capacity(points.len());
         let mut normals = Vec::with_capacity(points.len());
+        let mut anchors = Vec::with_capacity(points.len());
         let mut extents = Vec::with_capacity(points.len());
         let mut hood = Vec::with_capacity(k.get());
         for p in points {
@@ -102,7 +110,7 @@ impl LineMap {
             if hood.len() < 3 {
                 continue;
             }
-            if let Some((normal, ratio)) = fit_line(&hood)
+            if let Some((normal, ratio, mean)) = fit_line(&hood)
                 && ratio <= config.max_line_eigen_ratio
             {
                 let dir = Vector2::new(normal.y, -normal.x);
@@ -111,6 +119,10 @@ impl LineMap {
                     (lo.min(t), hi.max(t))
                 });
                 kept.push(*p);
+                anchors.push(match config.line_anchor {
+                    LineAnchor::Point => *p,
+                    LineAnchor::Mean => mean,
+                });
                 normals.push(normal);
                 extents.push((lo, hi));
             }
@@ -122,6 +134,7 @@ impl LineMap {
         Ok(Self {
             tree: Some(ImmutableKdTree::new_from_slice(&arr)),
             points: kept,
+            anchors,
             normals,
             extents,
         })
@@ -129,6 +142,11 @@ impl LineMap {
     /// The points that got a normal.
     pub fn points(&self) -> &[Point2<f64>] {
         &self.points
+    }
+    /// The point each one's line passes through: the point itself or its neighbourhood's mean
+    /// ([`IcpConfig::line_anchor`](crate::IcpConfig::line_anchor)).
+    pub fn anchors(&self) -> &[Point2<f64>] {
+        &self.anchors
     }
     /// Their unit normals (sign arbitrary).
     pub fn normals(&self) -> &[Vector2<f64>] {
@@ -251,7 +269,8 @@ impl PointToLineIcp {
             if d2 > d2_max || !target.projects_onto(idx, &tp) {
                 continue;
             }
-            let (r, j) = point_to_line_residual(pose, p, &target.points[idx], &target.normals[idx]);
+            let (r, j) =
+                point_to_line_residual(pose, p, &target.anchors[idx], &target.normals[idx]);
             let w = geman_mcclure_weight(r, kernel_scale_m);
             let jt = j.transpose();
             acc.h += jt * j * w;
@@ -472,7 +491,8 @@ mod tests {
     #[test]
     fn line_fit_of_a_horizontal_segment_has_a_vertical_normal() {
         let pts: Vec<_> = (0..5).map(|i| Point2::new(i as f64 * 0.1, 2.0)).collect();
-        let (n, ratio) = fit_line(&pts).unwrap();
+        let (n, ratio, mean) = fit_line(&pts).unwrap();
+        assert!((mean - Point2::new(0.2, 2.0)).norm() < 1e-12, "{mean:?}");
         assert!(n.x.abs() < 1e-12 && (n.y.abs() - 1.0).abs() < 1e-12, "{n:?}");
         assert!(ratio < 1e-12);
     }

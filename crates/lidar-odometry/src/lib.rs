@@ -10,7 +10,7 @@ pub mod loop_closure;
 pub mod odometry;
 pub mod raycast;
 
-pub use config::{IcpConfig, LidarConfig, LoopClosureConfig, OdometryConfig};
+pub use config::{IcpConfig, LidarConfig, LineAnchor, LoopClosureConfig, OdometryConfig};
 pub use correlative::{
     CorrelativeMatch, LikelihoodGrid, SearchWindow, correlative_match,
     correlative_match_with_runner_up,

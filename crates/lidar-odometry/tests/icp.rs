@@ -5,7 +5,9 @@ mod common;
 
 use std::f64::consts::{PI, TAU};
 
-use lidar_odometry::{IcpConfig, LidarError, LineMap, PointToLineIcp, point_to_line_residual};
+use lidar_odometry::{
+    IcpConfig, LidarError, LineAnchor, LineMap, PointToLineIcp, point_to_line_residual,
+};
 use nalgebra::{Point2, Vector2, Vector3};
 use proptest::prelude::*;
 use proptest::test_runner::{FileFailurePersistence, RngSeed};
@@ -195,4 +197,67 @@ fn a_corridor_registration_carries_no_information_along_its_axis_and_a_prior_hol
     assert!(
         icp().align_with_prior(&source, &map, &guess, 1.0, 0.1, Some([0.0, 1.0, 1.0])).is_err()
     );
+}
+
+/// RMS distance along the normal between each kept map point's line and the true wall `y = 0`,
+/// for a map of noisy returns from that wall.
+fn line_offset_rms(anchor: LineAnchor, seed: u64) -> f64 {
+    let mut rng = slam_testkit::rng(seed);
+    let wall: Vec<_> = (0..400).map(|i| Point2::new(-10.0 + 0.05 * i as f64, 0.0)).collect();
+    let map_points = common::noisy(&wall, 0.01, &mut rng);
+    let config = IcpConfig { normal_neighbours: 8, line_anchor: anchor, ..IcpConfig::default() };
+    let map = LineMap::new(&map_points, &config).unwrap();
+    assert!(map.len() > 350, "{} of 400 points kept", map.len());
+    // the residual of a point exactly on the wall, below the anchor: nᵀ(p − a)
+    let sum: f64 = map
+        .anchors()
+        .iter()
+        .zip(map.normals())
+        .map(|(a, n)| n.dot(&(Point2::new(a.x, 0.0) - a)).powi(2))
+        .sum();
+    (sum / map.len() as f64).sqrt()
+}
+
+#[test]
+fn a_mean_anchored_line_averages_the_map_points_noise_out_of_the_residual() {
+    // 1 cm noise on every map point: anchored at the point, a return exactly on the wall is
+    // off its matched line by about the point's noise; anchored at the mean of 8 neighbours,
+    // by about σ/√8 = 3.5 mm.
+    for seed in [1u64, 2, 3] {
+        let at_point = line_offset_rms(LineAnchor::Point, seed);
+        let at_mean = line_offset_rms(LineAnchor::Mean, seed);
+        assert!((0.008..0.012).contains(&at_point), "seed {seed}: point-anchored {at_point}");
+        assert!(at_mean < 0.5 * at_point, "seed {seed}: mean {at_mean} against point {at_point}");
+    }
+}
+
+#[test]
+fn a_noise_free_scan_registers_closer_to_the_truth_against_mean_anchored_lines_of_a_noisy_map() {
+    // the local map of the odometry: many noisy scans of the same room, each point a noisy
+    // sample of its wall; the query scan is registered against it from a small offset
+    let world = common::room();
+    let mut errors = [0.0f64; 2];
+    for seed in 0..8u64 {
+        let mut rng = slam_testkit::rng(100 + seed);
+        let mut map = Vec::new();
+        for k in 0..10 {
+            let pose = Se2::new(0.05 * k as f64, -0.02 * k as f64, 0.01 * k as f64);
+            let scan = common::noisy(&world.scan(&pose, 360, TAU, 30.0), 0.01, &mut rng);
+            map.extend(scan.iter().map(|p| pose.transform_point(p)));
+        }
+        let map = lidar_odometry::voxel_downsample(&map, 0.05);
+        let truth = Se2::new(0.2, 0.1, 0.03);
+        let source = world.scan(&truth, 360, TAU, 30.0);
+        for (i, anchor) in [LineAnchor::Point, LineAnchor::Mean].into_iter().enumerate() {
+            let config =
+                IcpConfig { normal_neighbours: 8, line_anchor: anchor, ..IcpConfig::default() };
+            let lines = LineMap::new(&map, &config).unwrap();
+            let icp = PointToLineIcp::new(config).unwrap();
+            let guess = truth.compose(&Se2::new(0.03, -0.03, 0.01));
+            let out = icp.align(&source, &lines, &guess, 0.3, 0.05).unwrap();
+            errors[i] += pose_error(&out.registration.target_from_source, &truth).0;
+        }
+    }
+    let [at_point, at_mean] = errors.map(|e| e / 8.0);
+    assert!(at_mean < 0.6 * at_point, "mean error {at_mean} m against point {at_point} m");
 }
