@@ -171,7 +171,7 @@ pub(crate) fn run(args: &Args) -> Result<()> {
     }
     let context = RunContext {
         threads_available: std::thread::available_parallelism().map(|n| n.get()).ok(),
-        git_commit: git_commit(&root),
+        git_commit: process::git_commit(&root),
     };
     for (bench, executable) in built {
         let aggregated = measure(bench, &executable, args.runs)
@@ -298,13 +298,6 @@ fn parse_output(line: &str) -> Result<Map<String, Value>> {
         Ok(other) => bail!("is not a JSON object: {other}"),
         Err(err) => Err(err).with_context(|| format!("is not JSON: {line}")),
     }
-}
-
-/// `git rev-parse HEAD` in `root`, or `None` outside git or before the first commit.
-fn git_commit(root: &Path) -> Option<String> {
-    let output = process::git(root, ["rev-parse", "HEAD"]).stderr(Stdio::null()).output().ok()?;
-    let commit = String::from_utf8(output.stdout).ok()?.trim().to_owned();
-    (output.status.success() && !commit.is_empty()).then_some(commit)
 }
 
 /// The runner's own keys, written first in every output line.

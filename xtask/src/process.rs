@@ -78,6 +78,14 @@ pub(crate) fn stdout_of(command: &mut Command) -> Result<String> {
     String::from_utf8(output.stdout).with_context(|| format!("`{shown}` printed non-UTF-8 output"))
 }
 
+/// `git rev-parse HEAD` in `root`, or `None` outside git or before the first commit.
+pub(crate) fn git_commit(root: &Path) -> Option<String> {
+    let output =
+        git(root, ["rev-parse", "HEAD"]).stderr(std::process::Stdio::null()).output().ok()?;
+    let commit = String::from_utf8(output.stdout).ok()?.trim().to_owned();
+    (output.status.success() && !commit.is_empty()).then_some(commit)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
