@@ -2,6 +2,7 @@
 
 mod bench;
 mod ci;
+mod gate;
 mod process;
 mod tidy;
 
@@ -12,14 +13,25 @@ const USAGE: &str = "\
 usage: cargo xtask <command> [args]
 
 commands:
-  ci                      fmt --check, clippy -D warnings, test, doc -D warnings, tidy (in order,
-                          stopping at the first failure)
+  ci                      fmt --check, clippy -D warnings, test, gate --self-test, doc -D warnings,
+                          tidy (in order, stopping at the first failure)
   tidy                    check the architecture invariants; lists every violation, exits 1 if any
   bench [NAME...] [--json] [--runs N] [--list]
                           build the named benchmarks (all if none) in release, run each once as a
                           warm-up and then N times (default 5), and print one JSON line of medians
                           per benchmark as the last lines of stdout; --list prints the known names;
                           --json leaves out the readable table (which goes to stderr)
+  gate [--json] [--limits FILE] [--out DIR] [--config FILE.toml] [--only NAME]... [--slam PATH]
+       [--self-test]
+                          the accuracy gate: build slam in release (unless --slam), run every case
+                          of tools/accuracy-gate/limits.toml (or --only NAME) with `slam run` into
+                          DIR/NAME (default target/accuracy-gate), score it, print a table on
+                          stderr, write DIR/gate.json (--json: also as the last stdout line) and
+                          exit 1 naming each metric over its limit; --self-test first requires the
+                          office case with tools/accuracy-gate/degraded.toml to be reported over
+  gate table FILE.json    print the README's Markdown table of a gate.json
+  gate --write-readme     rewrite the README block between the accuracy-gate markers from
+                          docs/results/gate.json
   help                    print this text
 ";
 
@@ -32,6 +44,8 @@ enum Command {
     Tidy,
     /// `cargo xtask bench ...`.
     Bench(bench::Args),
+    /// `cargo xtask gate ...`.
+    Gate(gate::Args),
     /// `cargo xtask help`.
     Help,
 }
@@ -53,6 +67,7 @@ impl Command {
             "ci" => no_args(Self::Ci),
             "tidy" => no_args(Self::Tidy),
             "bench" => Ok(Self::Bench(bench::Args::parse(rest)?)),
+            "gate" => Ok(Self::Gate(gate::Args::parse(rest)?)),
             "help" | "-h" | "--help" => Ok(Self::Help),
             other => anyhow::bail!("unknown command `{other}`"),
         }
@@ -74,6 +89,7 @@ fn main() -> ExitCode {
         Command::Ci => ci::run(),
         Command::Tidy => tidy::run(),
         Command::Bench(bench_args) => bench::run(&bench_args),
+        Command::Gate(gate_args) => gate::run(&gate_args, gate::data_required_by_env()),
         Command::Help => {
             print!("{USAGE}");
             Ok(())
@@ -103,6 +119,8 @@ mod tests {
         assert_eq!(Command::parse(&args(&["tidy"])).unwrap(), Command::Tidy);
         assert_eq!(Command::parse(&args(&["--help"])).unwrap(), Command::Help);
         assert!(matches!(Command::parse(&args(&["bench", "lie"])).unwrap(), Command::Bench(_)));
+        assert!(matches!(Command::parse(&args(&["gate", "--json"])).unwrap(), Command::Gate(_)));
+        assert!(Command::parse(&args(&["gate", "--fast"])).is_err());
         assert!(Command::parse(&args(&[])).is_err());
         assert!(Command::parse(&args(&["build"])).is_err());
         assert!(Command::parse(&args(&["tidy", "--fix"])).is_err());

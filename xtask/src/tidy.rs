@@ -29,6 +29,10 @@ pub(crate) struct Workspace {
     /// The Rust files of the repository and the crate roots, by path relative to the workspace
     /// root (with `/` separators), with their contents.
     pub(crate) files: BTreeMap<String, String>,
+    /// The top `README.md`, if there is one.
+    pub(crate) readme: Option<String>,
+    /// `docs/results/gate.json`, if there is one.
+    pub(crate) gate_results: Option<String>,
 }
 
 /// One workspace member.
@@ -101,6 +105,8 @@ pub(crate) enum Check {
     CoreIo,
     /// Library crates do not print.
     Printing,
+    /// The README's accuracy table is generated from docs/results/gate.json.
+    GateTable,
 }
 
 impl fmt::Display for Check {
@@ -114,6 +120,7 @@ impl fmt::Display for Check {
             Self::Markers => "markers",
             Self::CoreIo => "core-io",
             Self::Printing => "printing",
+            Self::GateTable => "gate-table",
         })
     }
 }
@@ -158,6 +165,7 @@ pub(crate) fn check_all(workspace: &Workspace) -> Vec<Violation> {
     violations.extend(source::check_markers(&workspace.files));
     violations.extend(source::check_core_io(workspace));
     violations.extend(source::check_printing(workspace));
+    violations.extend(check_gate_table(workspace));
     violations.sort();
     violations.dedup();
     violations
@@ -192,6 +200,14 @@ fn check_roles(members: &[Member]) -> Vec<Violation> {
         }
     }
     violations
+}
+
+/// The block between the accuracy-gate markers of the top README, if it has them, must be the
+/// table `cargo xtask gate table docs/results/gate.json` prints.
+fn check_gate_table(workspace: &Workspace) -> Option<Violation> {
+    let readme = workspace.readme.as_deref()?;
+    let err = crate::gate::check_readme(readme, workspace.gate_results.as_deref()).err()?;
+    Some(Violation::new(Check::GateTable, crate::gate::README_FILE, format!("{err:#}")))
 }
 
 /// `cargo xtask tidy`: gathers the workspace, runs every check, prints every violation on

@@ -42,7 +42,18 @@ pub(crate) fn gather(root: &Path) -> Result<Workspace> {
             Err(err) => return Err(err).with_context(|| format!("could not read {path}")),
         }
     }
-    Ok(Workspace { members, files })
+    let readme = read_optional(&root.join(crate::gate::README_FILE))?;
+    let gate_results = read_optional(&root.join(crate::gate::RESULTS_FILE))?;
+    Ok(Workspace { members, files, readme, gate_results })
+}
+
+/// The text of `path`, `None` if it does not exist.
+fn read_optional(path: &Path) -> Result<Option<String>> {
+    match std::fs::read_to_string(path) {
+        Ok(text) => Ok(Some(text)),
+        Err(err) if err.kind() == ErrorKind::NotFound => Ok(None),
+        Err(err) => Err(err).with_context(|| format!("could not read {}", path.display())),
+    }
 }
 
 /// The Rust files of the repository relative to `root`: the files git tracks plus the untracked

@@ -122,7 +122,7 @@ fn workspace(metadata: &Value) -> Workspace {
             files.insert(root.clone(), text);
         }
     }
-    Workspace { members, files }
+    Workspace { members, files, ..Workspace::default() }
 }
 
 /// A manifest for `member` that inherits everything.
@@ -414,4 +414,34 @@ fn violations_are_all_reported_together() {
             (Check::Docs, "crates/deskew/src/lib.rs".to_owned()),
         ]
     );
+}
+
+#[test]
+fn hand_edited_accuracy_table_in_the_readme_is_reported() {
+    let results = r#"{"git_commit": "abc", "limits_file": "limits.toml", "config": null,
+        "passed": true, "wall_s": 1.0, "self_test": null, "cases": [{"name": "office",
+        "dataset": "sim:office", "relations": null, "status": "pass", "message": null,
+        "metrics": {"ate_rmse_m": {"value": 0.04, "max": 0.05, "measured": 0.04, "note": null,
+        "ok": true}}, "run": null}]}"#;
+    let table = crate::gate::table_of(results, "gate.json").expect("render");
+    assert!(table.contains("| office | `sim:office` | 0.0400 ≤ 0.0500 | ok |  |"), "{table}");
+    let mut workspace = workspace(&clean_metadata());
+    workspace.gate_results = Some(results.to_owned());
+    let block = |table: &str| {
+        format!("# x\n\n<!-- accuracy-gate:begin -->\n{table}<!-- accuracy-gate:end -->\n")
+    };
+    workspace.readme = Some("# no table\n".to_owned());
+    assert_eq!(found(&workspace), []);
+    workspace.readme = Some(block(&table));
+    assert_eq!(found(&workspace), []);
+
+    workspace.readme = Some(block(&table.replace("0.0400", "0.0300")));
+    let violation = only_violation(&workspace);
+    assert_eq!((violation.check, violation.subject.as_str()), (Check::GateTable, "README.md"));
+    assert!(violation.message.contains("cargo xtask gate --write-readme"), "{violation}");
+
+    workspace.readme = Some(block(&table));
+    workspace.gate_results = None;
+    let violation = only_violation(&workspace);
+    assert!(violation.message.contains("docs/results/gate.json does not exist"), "{violation}");
 }
