@@ -19,6 +19,8 @@ enum Action {
     },
     /// `cargo xtask tidy`, run in this process.
     Tidy,
+    /// `cargo xtask gate --self-test`, run in this process with `SLAM_REQUIRE_DATA` in force.
+    Gate,
     /// A script of the repository, run with `bash`.
     Script {
         /// Its path from the workspace root.
@@ -68,6 +70,9 @@ const STEPS: &[Step] = &[
             env: &[("SLAM_REQUIRE_DATA", "1")],
         },
     },
+    // The accuracy gate: the planted fault (a degraded front end must be reported), then every
+    // case against its committed limit; a missing dataset fails, as in `test`.
+    Step { name: "gate", action: Action::Gate },
     Step {
         name: "doc",
         action: Action::Cargo {
@@ -88,6 +93,9 @@ pub(crate) fn run() -> Result<()> {
         let shown = match step.action {
             Action::Cargo { args, env } => process::display(&command(&root, args, env)),
             Action::Tidy => "cargo xtask tidy (in this process)".to_owned(),
+            Action::Gate => {
+                "SLAM_REQUIRE_DATA=1 cargo xtask gate --self-test (in this process)".to_owned()
+            }
             Action::Script { path } => format!("bash {path}"),
         };
         eprintln!("\n==> ci step {}/{} `{}`: {shown}", index + 1, STEPS.len(), step.name);
@@ -121,6 +129,7 @@ fn run_step(root: &Path, step: &Step) -> Result<()> {
             Ok(())
         }
         Action::Tidy => crate::tidy::run(),
+        Action::Gate => crate::gate::run(&crate::gate::Args::ci(), true),
         Action::Script { path } => {
             let status = Command::new("bash")
                 .arg(root.join(path))
@@ -156,13 +165,13 @@ mod tests {
     #[test]
     fn steps_run_in_the_documented_order() {
         let names: Vec<_> = STEPS.iter().map(|step| step.name).collect();
-        assert_eq!(names, ["sysdeps", "fmt", "clippy", "test", "doc", "tidy"]);
+        assert_eq!(names, ["sysdeps", "fmt", "clippy", "test", "gate", "doc", "tidy"]);
         let root = Path::new("/ws");
         let shown: Vec<_> = STEPS
             .iter()
             .filter_map(|step| match step.action {
                 Action::Cargo { args, env } => Some(process::display(&command(root, args, env))),
-                Action::Tidy | Action::Script { .. } => None,
+                Action::Tidy | Action::Gate | Action::Script { .. } => None,
             })
             .collect();
         assert_eq!(
