@@ -446,10 +446,12 @@ fn build_slam(root: &Path) -> Result<PathBuf> {
 
 /// `$SLAM_DATA`, else `../shared/datasets` beside the workspace root.
 fn data_root(root: &Path) -> PathBuf {
-    match std::env::var_os("SLAM_DATA") {
+    let dir = match std::env::var_os("SLAM_DATA") {
         Some(dir) if !dir.is_empty() => PathBuf::from(dir),
         _ => root.join("..").join("shared").join("datasets"),
-    }
+    };
+    // Without `..` in the messages, when it exists.
+    std::fs::canonicalize(&dir).unwrap_or(dir)
 }
 
 /// `path` relative to `root` (with `/`) when inside it, else as given.
@@ -590,6 +592,16 @@ mod tests {
         let planted = good.replace("0.0133 ≤ 0.0135", "0.0120 ≤ 0.0135");
         let message = format!("{:#}", check_readme(&planted, Some(&results)).unwrap_err());
         assert!(message.contains("not the table of docs/results/gate.json"), "{message}");
+    }
+
+    #[test]
+    fn the_committed_results_render() {
+        let report = read_report(&process::workspace_root().join(RESULTS_FILE)).unwrap();
+        let table = report::markdown_table(&report);
+        for case in &report.cases {
+            assert!(table.contains(&format!("| {} |", case.name)), "{table}");
+        }
+        assert!(report.self_test.is_some_and(|s| s.noticed), "the results come from --self-test");
     }
 
     #[test]

@@ -211,8 +211,13 @@ pub(crate) fn text_table(report: &Report) -> String {
         write_columns(&mut out, &facts);
     }
     let verdict = if report.passed { "passed" } else { "FAILED" };
-    let _ =
-        writeln!(out, "\naccuracy gate {verdict} in {:.1} s (the build excluded)", report.wall_s);
+    let skipped = report.cases.iter().filter(|c| c.status == Status::Skipped).count();
+    let skipped = if skipped > 0 { format!(", {skipped} case(s) skipped") } else { String::new() };
+    let _ = writeln!(
+        out,
+        "\naccuracy gate {verdict} in {:.1} s (the build excluded{skipped})",
+        report.wall_s
+    );
     out
 }
 
@@ -279,7 +284,7 @@ pub(crate) fn markdown_table(report: &Report) -> String {
             let _ = write!(out, " {text} |");
         }
         let mut notes: Vec<&str> = Vec::new();
-        for m in case.metrics.values() {
+        for m in METRICS.iter().filter_map(|metric| case.metrics.get(metric.name)) {
             if let Some(note) = m.note.as_deref()
                 && !notes.contains(&note)
             {
@@ -408,7 +413,8 @@ pub(crate) mod tests {
         assert!(text.contains("crowd              -"), "{text}");
         assert!(text.contains("skipped: no carmen/crowd.clf under /data"), "{text}");
         assert!(text.contains("30.50"), "{text}");
-        assert!(text.contains("accuracy gate FAILED in 100.0 s"), "{text}");
+        let verdict = "accuracy gate FAILED in 100.0 s (the build excluded, 1 case(s) skipped)";
+        assert!(text.contains(verdict), "{text}");
     }
 
     #[test]
