@@ -252,11 +252,11 @@ pub(crate) fn markdown_table(report: &Report) -> String {
         .filter(|m| report.cases.iter().any(|c| c.metrics.contains_key(m.name)))
         .collect();
     let mut out = String::new();
-    let commit = report.git_commit.as_deref().map_or("no commit", |c| &c[..c.len().min(12)]);
     let _ = writeln!(
         out,
-        "Accuracy gate (`cargo xtask gate`, limits in `{}`), measured at commit `{commit}`; the \
-         numbers are those of `docs/results/gate.json`.",
+        "`cargo xtask gate` (limits in `{}`; the numbers of `docs/results/gate.json`, written \
+         by `cargo xtask gate --write-readme`): `value ≤ limit` per metric, release `slam run` \
+         with the default configuration.",
         report.limits_file
     );
     out.push('\n');
@@ -264,11 +264,11 @@ pub(crate) fn markdown_table(report: &Report) -> String {
     for metric in &metrics {
         let _ = write!(out, " {} |", metric.header);
     }
-    out.push_str(" gate | limits set |\n|---|---|");
+    out.push_str(" loop closures | × real time | gate |\n|---|---|");
     for _ in &metrics {
         out.push_str("---|");
     }
-    out.push_str("---|---|\n");
+    out.push_str("---|---|---|\n");
     for case in &report.cases {
         let dataset = match &case.relations {
             Some(relations) => format!("`{}` (relations `{}`)", case.dataset, relations),
@@ -283,15 +283,14 @@ pub(crate) fn markdown_table(report: &Report) -> String {
             };
             let _ = write!(out, " {text} |");
         }
-        let mut notes: Vec<&str> = Vec::new();
-        for m in METRICS.iter().filter_map(|metric| case.metrics.get(metric.name)) {
-            if let Some(note) = m.note.as_deref()
-                && !notes.contains(&note)
-            {
-                notes.push(note);
-            }
-        }
-        let _ = writeln!(out, " {} | {} |", case.status.word(), cell(&notes.join("; ")));
+        let run = case.run.as_ref();
+        let _ = writeln!(
+            out,
+            " {} | {} | {} |",
+            optional(run.and_then(|r| r.loop_closures), 0),
+            optional(run.and_then(|r| r.realtime_factor), 1),
+            case.status.word()
+        );
     }
     out
 }
@@ -378,24 +377,25 @@ pub(crate) mod tests {
     fn markdown_table_has_a_row_per_case_and_a_column_per_metric() {
         let table = markdown_table(&sample());
         let lines: Vec<&str> = table.lines().collect();
-        assert!(lines[0].contains("commit `0123456789ab`"), "{table}");
+        assert!(!lines[0].contains("0123456789ab"), "no commit in the table: {table}");
         assert_eq!(lines[1], "");
         assert_eq!(
             lines[2],
-            "| case | dataset | relations trans (m) | relations rot (°) | gate | limits set |"
+            "| case | dataset | relations trans (m) | relations rot (°) | loop closures | \
+             × real time | gate |"
         );
-        assert_eq!(lines[3], "|---|---|---|---|---|---|");
+        assert_eq!(lines[3], "|---|---|---|---|---|---|---|");
         assert_eq!(
             lines[4],
             "| intel | `carmen/intel.clf.bz2` (relations `carmen/intel.relations`) | \
-             0.0133 ≤ 0.0135 | 0.2060 ≤ 0.4000 | ok | set \\| now |"
+             0.0133 ≤ 0.0135 | 0.2060 ≤ 0.4000 | 12 | 90.2 | ok |"
         );
         assert_eq!(
             lines[5],
             "| aces | `carmen/aces.clf.bz2` (relations `carmen/aces.relations`) | \
-             **0.0357 > 0.0340** | - | OVER |  |"
+             **0.0357 > 0.0340** | - | 12 | 90.2 | OVER |"
         );
-        assert_eq!(lines[6], "| crowd | `carmen/crowd.clf` | - | - | skipped |  |");
+        assert_eq!(lines[6], "| crowd | `carmen/crowd.clf` | - | - | - | - | skipped |");
         assert_eq!(lines.len(), 7, "the self-test is not a row: {table}");
     }
 

@@ -424,7 +424,7 @@ fn hand_edited_accuracy_table_in_the_readme_is_reported() {
         "metrics": {"ate_rmse_m": {"value": 0.04, "max": 0.05, "measured": 0.04, "note": null,
         "ok": true}}, "run": null}]}"#;
     let table = crate::gate::table_of(results, "gate.json").expect("render");
-    assert!(table.contains("| office | `sim:office` | 0.0400 ≤ 0.0500 | ok |  |"), "{table}");
+    assert!(table.contains("| office | `sim:office` | 0.0400 ≤ 0.0500 | - | - | ok |"), "{table}");
     let mut workspace = workspace(&clean_metadata());
     workspace.gate_results = Some(results.to_owned());
     let block = |table: &str| {
