@@ -482,7 +482,7 @@ impl Default for LoopClosureConfig {
             max_rmse_m: 0.05,
             max_refine_shift_m: 0.2,
             information_scale: 0.1,
-            icp: IcpConfig::default(),
+            icp: IcpConfig { degeneracy_eigen_ratio: 0.01, ..IcpConfig::default() },
         }
     }
 }

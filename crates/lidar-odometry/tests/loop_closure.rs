@@ -170,3 +170,80 @@ fn the_refinement_checks_reject_the_look_alike_even_without_a_score_threshold() 
         det.last_reports()
     );
 }
+
+/// A 2 m wide corridor along x with one shallow niche (0.8 m wide, `depth_m` deep) in its
+/// upper wall at x ∈ [0, 0.8]: the niche's sides are all that fixes x.
+fn corridor_with_niche(depth_m: f64) -> World {
+    let mut w = World::new();
+    let (a, b) = (0.0, 0.8);
+    w.add_segment(Point2::new(-40.0, -1.0), Point2::new(40.0, -1.0));
+    w.add_segment(Point2::new(-40.0, 1.0), Point2::new(a, 1.0));
+    w.add_segment(Point2::new(a, 1.0), Point2::new(a, 1.0 + depth_m));
+    w.add_segment(Point2::new(a, 1.0 + depth_m), Point2::new(b, 1.0 + depth_m));
+    w.add_segment(Point2::new(b, 1.0 + depth_m), Point2::new(b, 1.0));
+    w.add_segment(Point2::new(b, 1.0), Point2::new(40.0, 1.0));
+    w
+}
+
+/// Closures of a query 2 m before the niche against keyframes along the corridor, with the
+/// estimate 0.3 m behind the truth; `(closures, x error of each closure (m))`.
+fn corridor_closures(cfg: LoopClosureConfig, depth_m: f64) -> (usize, Vec<f64>, Vec<String>) {
+    let world = corridor_with_niche(depth_m);
+    let mut far = World::new();
+    far.add_box(96.0, -3.0, 104.0, 3.0).add_box(99.0, 0.0, 99.5, 1.0);
+    let mut det = LoopDetector::new(cfg).unwrap();
+    let mut rng = slam_testkit::rng(31);
+    let mut poses = Vec::new();
+    for i in 0..30u64 {
+        let (w, pose) = if i < 20 {
+            (&world, Se2::new(-6.0 + 0.3 * i as f64, 0.05 * (i as f64).sin(), 0.0))
+        } else {
+            (&far, Se2::new(97.0 + 0.3 * (i - 20) as f64, -1.0, 0.0))
+        };
+        let scan = common::noisy(&w.scan(&pose, 181, std::f64::consts::PI, 30.0), 0.01, &mut rng);
+        det.add_keyframe(i, Timestamp::from_nanos(i as i64 * 1_000_000_000), &scan, &pose).unwrap();
+        poses.push(pose);
+    }
+    let truth = Se2::new(-2.0, 0.1, 0.05);
+    let scan = common::noisy(&world.scan(&truth, 181, std::f64::consts::PI, 30.0), 0.01, &mut rng);
+    let estimate = truth.compose(&Se2::new(-0.3, 0.0, 0.0));
+    det.add_keyframe(100, Timestamp::from_nanos(200_000_000_000), &scan, &estimate).unwrap();
+    let closures = det.detect(100, None).unwrap();
+    let errors = closures
+        .iter()
+        .map(|c| {
+            let expect = poses[c.matched as usize].inverse().compose(&truth);
+            (expect.inverse().compose(&c.matched_from_query)).translation().x.abs()
+        })
+        .collect();
+    let reasons = det.last_reports().iter().filter_map(|r| r.rejected.clone()).collect();
+    (closures.len(), errors, reasons)
+}
+
+#[test]
+fn a_closure_that_only_a_shallow_niche_fixes_along_a_corridor_is_rejected() {
+    // A 0.1 m niche seen from 2 m leaves the registration's Gauss-Newton matrix an eigenvalue
+    // ratio of about 0.004 along the corridor's axis: above the odometry's degeneracy test
+    // (0.002), but weak enough that one scan registered to another of this corridor lands
+    // 3.5-5 cm off along the axis, and a closure has no motion guess to hold the axis. The loop
+    // closer's own test (0.01) rejects it. (The ambiguity
+    // test, which a flat corridor fails too, is off here: each check must hold on its own.)
+    let config = || LoopClosureConfig { max_runner_up_ratio: 1.0, ..config() };
+    let (n, _, reasons) = corridor_closures(config(), 0.1);
+    assert_eq!(n, 0, "{reasons:?}");
+    assert!(reasons.iter().any(|r| r.contains("degenerate")), "{reasons:?}");
+    // with the odometry's threshold the same closure is taken
+    let loose = LoopClosureConfig {
+        icp: lidar_odometry::IcpConfig {
+            degeneracy_eigen_ratio: 0.002,
+            ..LoopClosureConfig::default().icp
+        },
+        ..config()
+    };
+    let (n, _, reasons) = corridor_closures(loose, 0.1);
+    assert!(n > 0, "{reasons:?}");
+    // a deep niche fixes the axis: its closure is taken, and right
+    let (n, errors, reasons) = corridor_closures(config(), 0.5);
+    assert!(n > 0, "{reasons:?}");
+    assert!(errors.iter().all(|e| *e < 0.02), "{errors:?}");
+}
