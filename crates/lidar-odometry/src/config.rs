@@ -5,7 +5,7 @@
 //! (1080 beams over 360°, 20 Hz). Every length is in metres, every angle in radians, every
 //! duration in seconds; the unit is in the field's name.
 
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Deserializer, Serialize};
 
 use crate::error::LidarError;
 
@@ -221,7 +221,9 @@ pub struct OdometryConfig {
     /// two places, both because the local map is many noisy scans of the same walls: lines are
     /// anchored at their neighbourhood's mean ([`LineAnchor::Mean`]), which averages the map
     /// points' noise out of every residual, and fitted to 8 neighbours instead of 6 (a
-    /// 0.4 m stretch of wall at the 0.05 m map voxel), which averages more of it.
+    /// 0.4 m stretch of wall at the 0.05 m map voxel), which averages more of it. A
+    /// `[odometry.icp]` table changes only the keys it gives.
+    #[serde(deserialize_with = "odometry_icp")]
     pub icp: IcpConfig,
 }
 
@@ -451,7 +453,11 @@ pub struct LoopClosureConfig {
     /// The closure's information is the refinement's times this (ICP information is
     /// optimistic, its residuals being correlated). Default 0.1.
     pub information_scale: f64,
-    /// The ICP of the refinement (normals of the submap).
+    /// The ICP of the refinement (normals of the submap). Its defaults differ from
+    /// [`IcpConfig::default`] in the degeneracy test, `degeneracy_eigen_ratio` 0.01 (see the
+    /// crate documentation, loop closure). A `[loop_closure.icp]` table changes only the keys it
+    /// gives.
+    #[serde(deserialize_with = "loop_closure_icp")]
     pub icp: IcpConfig,
 }
 
@@ -607,6 +613,79 @@ impl LoopClosureConfig {
         )?;
         self.icp.validate()
     }
+}
+
+/// A `[….icp]` table as written: the keys it gives replace those of the ICP defaults of the
+/// table's context ([`OdometryConfig::default`]'s or [`LoopClosureConfig::default`]'s `icp`, which
+/// differ from [`IcpConfig::default`]), so that setting one key keeps the others at the
+/// context's defaults instead of resetting them to the generic ones.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct IcpOverrides {
+    max_iterations: Option<usize>,
+    convergence_translation_m: Option<f64>,
+    convergence_rotation_rad: Option<f64>,
+    min_correspondences: Option<usize>,
+    normal_neighbours: Option<usize>,
+    normal_radius_m: Option<f64>,
+    max_line_eigen_ratio: Option<f64>,
+    max_correspondence_distance_m: Option<f64>,
+    kernel_scale_m: Option<f64>,
+    degeneracy_eigen_ratio: Option<f64>,
+    min_residual_sigma_m: Option<f64>,
+    line_anchor: Option<LineAnchor>,
+}
+
+impl IcpOverrides {
+    fn apply(self, mut base: IcpConfig) -> IcpConfig {
+        if let Some(v) = self.max_iterations {
+            base.max_iterations = v;
+        }
+        if let Some(v) = self.convergence_translation_m {
+            base.convergence_translation_m = v;
+        }
+        if let Some(v) = self.convergence_rotation_rad {
+            base.convergence_rotation_rad = v;
+        }
+        if let Some(v) = self.min_correspondences {
+            base.min_correspondences = v;
+        }
+        if let Some(v) = self.normal_neighbours {
+            base.normal_neighbours = v;
+        }
+        if let Some(v) = self.normal_radius_m {
+            base.normal_radius_m = v;
+        }
+        if let Some(v) = self.max_line_eigen_ratio {
+            base.max_line_eigen_ratio = v;
+        }
+        if let Some(v) = self.max_correspondence_distance_m {
+            base.max_correspondence_distance_m = v;
+        }
+        if let Some(v) = self.kernel_scale_m {
+            base.kernel_scale_m = v;
+        }
+        if let Some(v) = self.degeneracy_eigen_ratio {
+            base.degeneracy_eigen_ratio = v;
+        }
+        if let Some(v) = self.min_residual_sigma_m {
+            base.min_residual_sigma_m = v;
+        }
+        if let Some(v) = self.line_anchor {
+            base.line_anchor = v;
+        }
+        base
+    }
+}
+
+/// `[odometry.icp]`: the keys given, over the odometry's ICP defaults.
+fn odometry_icp<'de, D: Deserializer<'de>>(d: D) -> Result<IcpConfig, D::Error> {
+    IcpOverrides::deserialize(d).map(|o| o.apply(OdometryConfig::default().icp))
+}
+
+/// `[loop_closure.icp]`: the keys given, over the loop closer's ICP defaults.
+fn loop_closure_icp<'de, D: Deserializer<'de>>(d: D) -> Result<IcpConfig, D::Error> {
+    IcpOverrides::deserialize(d).map(|o| o.apply(LoopClosureConfig::default().icp))
 }
 
 /// Both stages' configuration, as one file section.

@@ -243,3 +243,35 @@ fn the_heading_search_recovers_turns_the_wheel_guess_under_reports() {
     assert!(with < 0.01, "heading error with the search {with} rad (without {without})");
     assert!(without > 2.0 * with, "without the search {without} rad, with {with}");
 }
+
+#[test]
+fn an_icp_table_changes_only_its_keys_over_the_contexts_defaults() {
+    use lidar_odometry::{LidarConfig, LineAnchor};
+    let c: LidarConfig = toml::from_str(
+        "[odometry.icp]\nnormal_neighbours = 6\n[loop_closure.icp]\nmax_iterations = 5\n",
+    )
+    .unwrap();
+    let d = LidarConfig::default();
+    // the odometry's own ICP defaults (mean anchor), not IcpConfig's generic ones
+    assert_eq!(c.odometry.icp.normal_neighbours, 6);
+    assert_eq!(c.odometry.icp.line_anchor, LineAnchor::Mean);
+    assert_eq!(
+        lidar_odometry::IcpConfig { normal_neighbours: 8, ..c.odometry.icp.clone() },
+        d.odometry.icp
+    );
+    // the loop closer's (degeneracy test 0.01)
+    assert_eq!(c.loop_closure.icp.max_iterations, 5);
+    assert_eq!(c.loop_closure.icp.degeneracy_eigen_ratio, 0.01);
+    assert_eq!(
+        lidar_odometry::IcpConfig {
+            max_iterations: d.loop_closure.icp.max_iterations,
+            ..c.loop_closure.icp
+        },
+        d.loop_closure.icp
+    );
+    // an empty table is the defaults; a misspelt key is an error naming it
+    let e: LidarConfig = toml::from_str("[odometry.icp]\n[loop_closure.icp]\n").unwrap();
+    assert_eq!(e, d);
+    let err = toml::from_str::<LidarConfig>("[odometry.icp]\nnormal_neighbors = 6\n").unwrap_err();
+    assert!(err.to_string().contains("normal_neighbors"), "{err}");
+}
