@@ -207,6 +207,13 @@ pub(crate) struct RelationsArgs {
     /// Largest time difference of an exact match, s.
     #[arg(long, default_value_t = 1e-6)]
     pub(crate) tolerance: f64,
+    /// Score only the relations whose two stamps are less than this apart, s (e.g. 2: the
+    /// front end's local accuracy, without the relations across loops).
+    #[arg(long)]
+    pub(crate) max_span: Option<f64>,
+    /// Score only the relations whose two stamps are at least this apart, s.
+    #[arg(long)]
+    pub(crate) min_span: Option<f64>,
     /// Write report.json and report.md into this folder.
     #[arg(long)]
     pub(crate) report: Option<PathBuf>,
@@ -439,13 +446,36 @@ fn run_relations(args: &RelationsArgs) -> Result<Value> {
         MatchArg::Exact => RelationMatching::Exact { tolerance },
         MatchArg::Interpolate => RelationMatching::Interpolate { tolerance },
     };
+    let span = |name: &str, value: Option<f64>| -> Result<Option<f64>> {
+        match value {
+            Some(v) if !(v.is_finite() && v >= 0.0) => {
+                bail!("{name} must be a non-negative number of seconds, got {v}")
+            }
+            other => Ok(other),
+        }
+    };
+    let (min_span, max_span) =
+        (span("--min-span", args.min_span)?, span("--max-span", args.max_span)?);
+    let in_span = |s: f64| min_span.is_none_or(|m| s >= m) && max_span.is_none_or(|m| s < m);
     let relations: Vec<Relation> = records
         .iter()
+        .filter(|r| in_span(r.t_to.seconds_since(r.t_from).abs()))
         .map(|r| Relation { t_from: r.t_from, t_to: r.t_to, from_from_to: r.from_from_to })
         .collect();
+    if relations.is_empty() {
+        bail!(
+            "no relation of {} ({} in all) has a span in the range given by --min-span / --max-span",
+            args.relations.display(),
+            records.len()
+        );
+    }
     let result = eval::relations_error(&relations, &estimate, matching)?;
     let mut v = relations_json(&result);
     v["matching"] = json!(matching.to_string());
+    if min_span.is_some() || max_span.is_some() {
+        v["span_s"] = json!({ "min": min_span, "max": max_span });
+        v["n_outside_span"] = json!(records.len() - relations.len());
+    }
     if let Some(dir) = &args.report {
         std::fs::create_dir_all(dir).with_context(|| format!("{}", dir.display()))?;
         std::fs::write(dir.join("report.json"), serde_json::to_string_pretty(&v)?)?;

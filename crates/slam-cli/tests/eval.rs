@@ -194,6 +194,32 @@ fn reports_write_json_markdown_and_pictures() {
     assert!((v["rmse"].as_f64().unwrap() - w["rmse"].as_f64().unwrap()).abs() < 1e-9);
 }
 
+#[test]
+fn relations_can_be_scored_by_the_span_between_their_stamps() {
+    let dir = temp_dir("relations-span");
+    let tum = write(&dir, "est.tum", "10 0 0 0 0 0 0 1\n11 1 0 0 0 0 0 1\n14 4 0 0 0 0 0 1\n");
+    // 10 → 11 right (span 1 s); 10 → 14 off by 0.5 m (span 4 s)
+    let rel = write(&dir, "s.relations", "10 11 1 0 0 0 0 0\n10 14 3.5 0 0 0 0 0\n");
+    let run = |extra: &[&str]| {
+        let mut args = vec!["eval", "relations", &rel, &tum, "--json"];
+        args.extend_from_slice(extra);
+        json_ok(&slam(&args))
+    };
+    let all = run(&[]);
+    assert_eq!(all["n"], 2);
+    assert!((all["trans_mean"].as_f64().unwrap() - 0.25).abs() < 1e-12, "{all}");
+    let short = run(&["--max-span", "2"]);
+    assert_eq!((short["n"].as_u64(), short["n_outside_span"].as_u64()), (Some(1), Some(1)));
+    assert!(short["trans_mean"].as_f64().unwrap() < 1e-12, "{short}");
+    let long = run(&["--min-span", "2"]);
+    assert!((long["trans_mean"].as_f64().unwrap() - 0.5).abs() < 1e-12, "{long}");
+    fails_with(
+        &["eval", "relations", &rel, &tum, "--max-span", "0.5", "--json"],
+        &["no relation", "--max-span"],
+    );
+    fails_with(&["eval", "relations", &rel, &tum, "--max-span=-1", "--json"], &["--max-span"]);
+}
+
 fn fails_with(args: &[&str], needles: &[&str]) {
     let out = slam(args);
     assert_eq!(out.status.code(), Some(1), "{args:?}");
