@@ -44,6 +44,12 @@ const BENCHES: &[Bench] = &[
         about: "pgo-core Levenberg-Marquardt on every g2o file under $SLAM_DATA/g2o",
     },
     Bench {
+        name: "pgo-incremental",
+        package: "pgo-core",
+        target: "incremental",
+        about: "pgo-core's incremental optimiser on the 2-D g2o files replayed pose by pose (as tools/isam2-reference runs GTSAM's iSAM2)",
+    },
+    Bench {
         name: "imu",
         package: "imu-preint",
         target: "imu",

@@ -42,6 +42,25 @@ pub enum PgoError {
         /// Iteration at which factorisation failed.
         iteration: usize,
     },
+    /// The graph given to an incremental update does not extend the previous update's: it has
+    /// fewer factors, or the factor at this index has other keys.
+    #[error(
+        "the graph does not extend the one of the previous incremental update at factor \
+         {factor}: an incremental optimiser only takes appended factors"
+    )]
+    GraphNotExtended {
+        /// The first factor that differs (or the graph's length, when it is shorter).
+        factor: usize,
+    },
+    /// A variable's information is not positive definite in an incremental update.
+    #[error(
+        "the information on variable {key} is not positive definite: it is not determined by \
+         its factors (is the gauge free? fix a variable or add a prior)"
+    )]
+    IndefiniteVariable {
+        /// The variable.
+        key: KeyId,
+    },
     /// The input graph is inconsistent (names the line of the file where there is one).
     #[error("{0}")]
     Input(String),

@@ -18,6 +18,7 @@ pub use factors::{
 };
 pub use problem::{Problem, Se3EdgeError};
 pub use solver::{
-    IterationInfo, LambdaSchedule, Marginals, MarginalsTiming, Method, Optimizer, OptimizerOptions,
-    Report, marginal_covariances,
+    IncrementalOptimizer, IncrementalOptions, IterationInfo, LambdaSchedule, Marginals,
+    MarginalsTiming, Method, Optimizer, OptimizerOptions, Report, UpdateReport,
+    marginal_covariances,
 };

@@ -158,6 +158,14 @@ pub trait GraphOptimizer {
         graph: &FactorGraph,
         values: &mut Values,
     ) -> Result<OptimizationSummary, Self::Error>;
+    /// Whether the optimiser is incremental: a call with a graph that extends the previous
+    /// call's (factors appended, new variables in `values`) costs about the change, not the
+    /// graph, and a call with the same graph again iterates further. A pipeline then updates
+    /// at every keyframe and iterates at the end; a batch optimiser (the default, `false`) is
+    /// called only when a loop closure changed the graph's solution.
+    fn is_incremental(&self) -> bool {
+        false
+    }
 }
 
 /// What a laser-odometry front end made of one scan.

@@ -10,8 +10,10 @@
 //! them (theory.md §E.4): the weight `w = ρ'(s)`, `s = rᵀΩr`, multiplies `Ω`; the cost is
 //! `½ Σ ρ(s)`.
 
+mod incremental;
 mod linear;
 mod marginals;
+pub use incremental::{IncrementalOptimizer, IncrementalOptions, UpdateReport};
 mod structure;
 pub use marginals::{Marginals, MarginalsTiming, factorization_seconds, marginal_covariances};
 

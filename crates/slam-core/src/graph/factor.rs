@@ -133,6 +133,11 @@ impl FactorGraph {
     pub fn factors(&self) -> &[Box<dyn Factor>] {
         &self.factors
     }
+    /// The factors, owned, in insertion order (to rebuild a graph in another order, such as
+    /// an incremental replay).
+    pub fn into_factors(self) -> Vec<Box<dyn Factor>> {
+        self.factors
+    }
     /// Checks that every key of every factor is in `values` and every noise model has the
     /// residual's dimension; the error names the first offender.
     pub fn check(&self, values: &Values) -> Result<(), FactorError> {

@@ -50,6 +50,11 @@ impl Values {
     pub fn insert_or_replace<V: Variable>(&mut self, key: Key<V>, value: V) {
         self.map.insert(key.id(), Box::new(value));
     }
+    /// Adds or replaces a boxed variable of any type (for generic code that holds
+    /// [`DynVariable`]s, such as an optimiser's own copy of the estimate).
+    pub fn insert_boxed(&mut self, key: KeyId, value: Box<dyn DynVariable>) {
+        self.map.insert(key, value);
+    }
     /// Removes a variable, returning whether it was there.
     pub fn remove(&mut self, key: KeyId) -> bool {
         self.map.remove(&key).is_some()
