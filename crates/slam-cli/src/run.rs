@@ -18,13 +18,13 @@ use pgo_core::factors::{BetweenFactor, PriorFactor};
 use pgo_core::g2o::{
     Dimension, Edge, EdgeKind as G2oEdgeKind, G2oGraph, QuaternionSemantics, Vertex,
 };
-use pgo_core::{Optimizer, OptimizerOptions};
+use pgo_core::{IncrementalOptimizer, IncrementalOptions, Optimizer, OptimizerOptions};
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 use slam_core::nalgebra::Vector3;
 use slam_core::{
-    Factor, Key, LieGroup, NoiseModel, RobustKernel, ScanEvent, Se2, Se3, SensorEvent, So3,
-    StampedPose, Trajectory,
+    Factor, GraphOptimizer, Key, LieGroup, NoiseModel, RobustKernel, ScanEvent, Se2, Se3,
+    SensorEvent, So3, StampedPose, Trajectory,
 };
 use slam_pipeline::{
     Pipeline, PipelineConfig, PipelineOutput, PoseGraphFactors, Stages, Variant, merge_streams,
@@ -47,17 +47,100 @@ pub(crate) struct RunConfig {
     pub(crate) optimizer: OptimizerConfig,
 }
 
-/// pgo-core's settings for the loop-closure optimisations.
+/// Which of pgo-core's optimisers the back end uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub(crate) enum OptimizerKind {
+    /// Levenberg–Marquardt on the whole graph after every accepted loop closure.
+    Batch,
+    /// pgo-core's incremental smoother (iSAM2's algorithm): an update at every keyframe and
+    /// every closure, iterated to convergence at the end of the run.
+    Incremental,
+}
+
+/// pgo-core's settings for the back end.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub(crate) struct OptimizerConfig {
-    /// Levenberg–Marquardt iteration limit per optimisation. Default 20.
+    /// The optimiser. Default `incremental` (on the shared logs it matches or beats `batch`
+    /// in accuracy: crate README).
+    pub(crate) kind: OptimizerKind,
+    /// Levenberg–Marquardt iteration limit per optimisation (`batch`). Default 20.
     pub(crate) max_iterations: usize,
+    /// `incremental`: a variable whose step exceeds this (m, rad) is relinearised. Default
+    /// pgo-core's, 0.05.
+    pub(crate) relinearize_threshold: f64,
+    /// `incremental`: the relinearisation test runs every this many updates. Default
+    /// pgo-core's, 10.
+    pub(crate) relinearize_skip: usize,
+    /// `incremental`: back-substitution stops where no variable moved by more than this (m,
+    /// rad). Default pgo-core's, 1e-5.
+    pub(crate) wildfire_threshold: f64,
 }
 
 impl Default for OptimizerConfig {
     fn default() -> Self {
-        Self { max_iterations: 20 }
+        let inc = IncrementalOptions::default();
+        Self {
+            kind: OptimizerKind::Incremental,
+            max_iterations: 20,
+            relinearize_threshold: inc.relinearize_threshold,
+            relinearize_skip: inc.relinearize_skip,
+            wildfire_threshold: inc.wildfire_threshold,
+        }
+    }
+}
+
+/// The back end chosen by [`OptimizerConfig::kind`].
+#[derive(Debug)]
+pub(crate) enum Backend {
+    /// Batch Levenberg–Marquardt.
+    Batch(Optimizer),
+    /// The incremental smoother.
+    Incremental(Box<IncrementalOptimizer>),
+}
+
+impl Backend {
+    pub(crate) fn new(config: &OptimizerConfig) -> Result<Self> {
+        let ok = |v: f64| v.is_finite() && v >= 0.0;
+        if !ok(config.relinearize_threshold) || !ok(config.wildfire_threshold) {
+            bail!(
+                "optimizer.relinearize_threshold and optimizer.wildfire_threshold must be \
+                 non-negative and finite (got {} and {})",
+                config.relinearize_threshold,
+                config.wildfire_threshold
+            );
+        }
+        Ok(match config.kind {
+            OptimizerKind::Batch => Backend::Batch(Optimizer::new(OptimizerOptions {
+                max_iterations: config.max_iterations,
+                ..OptimizerOptions::default()
+            })),
+            OptimizerKind::Incremental => {
+                Backend::Incremental(Box::new(IncrementalOptimizer::new(IncrementalOptions {
+                    relinearize_threshold: config.relinearize_threshold,
+                    relinearize_skip: config.relinearize_skip.max(1),
+                    wildfire_threshold: config.wildfire_threshold,
+                })))
+            }
+        })
+    }
+}
+
+impl GraphOptimizer for Backend {
+    type Error = pgo_core::PgoError;
+    fn optimize(
+        &mut self,
+        graph: &slam_core::FactorGraph,
+        values: &mut slam_core::Values,
+    ) -> Result<slam_core::stages::OptimizationSummary, Self::Error> {
+        match self {
+            Backend::Batch(o) => o.optimize(graph, values),
+            Backend::Incremental(o) => o.optimize(graph, values),
+        }
+    }
+    fn is_incremental(&self) -> bool {
+        matches!(self, Backend::Incremental(_))
     }
 }
 
@@ -218,10 +301,7 @@ pub(crate) fn run(args: &RunArgs) -> Result<Value> {
     let stages = Stages {
         odometry: lidar_odometry::LidarOdometry::new(config.lidar.odometry.clone())?,
         loop_closer: lidar_odometry::LoopDetector::new(config.lidar.loop_closure.clone())?,
-        optimizer: Optimizer::new(OptimizerOptions {
-            max_iterations: config.optimizer.max_iterations,
-            ..OptimizerOptions::default()
-        }),
+        optimizer: Backend::new(&config.optimizer)?,
         factors: PgoFactors,
     };
     let pipeline = Pipeline::new(config.pipeline.clone(), stages)?;
@@ -301,6 +381,11 @@ pub(crate) fn run(args: &RunArgs) -> Result<Value> {
         "keyframes": s.keyframes,
         "loop_closures": s.loop_closures,
         "optimizations": s.optimizations,
+        "scan_time_ms": {
+            "p50": s.scan_time_quantile_ms(0.5),
+            "p99": s.scan_time_quantile_ms(0.99),
+            "max": s.scan_time_quantile_ms(1.0),
+        },
         "fallbacks": s.fallbacks,
         "odometry_guesses": s.odometry_guesses,
         "duration_s": s.duration_s,

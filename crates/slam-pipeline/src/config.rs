@@ -21,6 +21,7 @@
 //! loop_kernel = "huber"
 //! loop_kernel_width = 1.0
 //! prior_sigma = 0.001
+//! final_iterations = 10
 //!
 //! [occupancy]
 //! resolution_m = 0.05
@@ -161,6 +162,10 @@ pub struct GraphConfig {
     /// Standard deviation (m and rad) of the prior that fixes the first keyframe (the gauge).
     /// Default 0.001.
     pub prior_sigma: f64,
+    /// With an incremental optimiser: at most this many further iterations (updates with no
+    /// new factor, each relinearising what moved) at the end of the run, until one converges.
+    /// Default 10.
+    pub final_iterations: usize,
 }
 
 impl Default for GraphConfig {
@@ -174,6 +179,7 @@ impl Default for GraphConfig {
             loop_kernel: LoopKernel::Huber,
             loop_kernel_width: 1.0,
             prior_sigma: 0.001,
+            final_iterations: 10,
         }
     }
 }

@@ -186,17 +186,47 @@ impl KeyframeGraph {
         loop_kernel: RobustKernel,
         stamp: Timestamp,
     ) -> Result<(FactorGraph, Values), PipelineError> {
+        let mut graph = FactorGraph::new();
+        let mut values = Values::new();
+        let mut done = 0;
+        self.extend_factor_graph(
+            factors,
+            prior_sigma,
+            loop_kernel,
+            stamp,
+            &mut graph,
+            &mut values,
+            &mut done,
+        )?;
+        Ok((graph, values))
+    }
+    /// Brings `graph` and `values`, built by earlier calls (or empty), up to date: the
+    /// keyframes not yet in `values` at their current poses, the gauge prior if `graph` is
+    /// empty, and the factors of the edges from `*edges_done` on (then `*edges_done` is the
+    /// number of edges). The graph only grows, in the order [`Self::factor_graph`] builds it,
+    /// which is what an incremental optimiser takes.
+    #[allow(clippy::too_many_arguments)]
+    pub fn extend_factor_graph<F: PoseGraphFactors>(
+        &self,
+        factors: &F,
+        prior_sigma: f64,
+        loop_kernel: RobustKernel,
+        stamp: Timestamp,
+        graph: &mut FactorGraph,
+        values: &mut Values,
+        edges_done: &mut usize,
+    ) -> Result<(), PipelineError> {
         let stage = |e: F::Error| PipelineError::Stage {
             stage: "pose-graph factor construction",
             stamp,
             source: Box::new(e),
         };
-        let mut graph = FactorGraph::new();
-        let mut values = Values::new();
-        for k in &self.keyframes {
+        for k in &self.keyframes[values.len().min(self.keyframes.len())..] {
             values.insert(keyframe_key(k.id), k.world_from_sensor)?;
         }
-        if let Some(first) = self.keyframes.first() {
+        if graph.is_empty()
+            && let Some(first) = self.keyframes.first()
+        {
             let noise = NoiseModel::isotropic(3, prior_sigma).map_err(|source| {
                 PipelineError::Information { what: "gauge prior", from: 0, to: 0, source }
             })?;
@@ -206,7 +236,7 @@ impl KeyframeGraph {
                     .map_err(stage)?,
             );
         }
-        for e in &self.edges {
+        for e in &self.edges[(*edges_done).min(self.edges.len())..] {
             let noise = NoiseModel::from_information(DMatrix::from_iterator(
                 3,
                 3,
@@ -228,7 +258,8 @@ impl KeyframeGraph {
                     .map_err(stage)?,
             );
         }
-        Ok((graph, values))
+        *edges_done = self.edges.len();
+        Ok(())
     }
     /// Takes the keyframe poses from optimised `values`.
     pub fn update_from(&mut self, values: &Values) -> Result<(), PipelineError> {

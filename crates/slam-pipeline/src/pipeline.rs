@@ -1,12 +1,14 @@
 //! The pipeline: events in, keyframe graph and per-scan trajectory out.
 
 use std::collections::VecDeque;
+use std::time::Instant;
 
 use nalgebra::{DMatrix, Matrix3, Point2};
 use slam_core::event::ScanEvent;
 use slam_core::stages::OptimizationSummary;
 use slam_core::{
-    GraphOptimizer, LaserOdometry, LieGroup, LoopCloser, Se2, Se3, SensorEvent, Timestamp,
+    FactorGraph, GraphOptimizer, LaserOdometry, LieGroup, LoopCloser, Se2, Se3, SensorEvent,
+    Timestamp, Values,
 };
 
 use crate::config::{PipelineConfig, Variant};
@@ -71,6 +73,23 @@ pub struct RunSummary {
     pub duration_s: f64,
     /// The last optimisation's summary.
     pub last_optimization: Option<OptimizationSummary>,
+    /// Wall time of each scan's processing (front end, keyframe bookkeeping, loop search and
+    /// any optimisation it triggered), in stream order, milliseconds.
+    pub scan_times_ms: Vec<f32>,
+}
+
+impl RunSummary {
+    /// The `p`-quantile (`0 ≤ p ≤ 1`, nearest rank) of the per-scan times (ms); `None`
+    /// without scans.
+    pub fn scan_time_quantile_ms(&self, p: f64) -> Option<f64> {
+        if self.scan_times_ms.is_empty() {
+            return None;
+        }
+        let mut sorted = self.scan_times_ms.clone();
+        sorted.sort_by(f32::total_cmp);
+        let i = ((sorted.len() - 1) as f64 * p.clamp(0.0, 1.0)).round() as usize;
+        Some(f64::from(sorted[i]))
+    }
 }
 
 /// The result of a run.
@@ -152,6 +171,12 @@ pub struct Pipeline<O, L, G, F> {
     /// Covariance of the latest keyframe relative to the last loop-closed one (right
     /// perturbation, accumulated along the odometry edges).
     drift_covariance: Matrix3<f64>,
+    /// The factor graph of the keyframe graph, grown as edges are added (an incremental
+    /// optimiser takes the appended factors), and the values it is optimised over.
+    factor_graph: FactorGraph,
+    values: Values,
+    /// Edges of the keyframe graph already in `factor_graph`.
+    edges_in_factor_graph: usize,
 }
 
 fn stage_err(
@@ -238,6 +263,9 @@ where
             previous_odom: None,
             last_keyframe_odom: None,
             drift_covariance: Matrix3::zeros(),
+            factor_graph: FactorGraph::new(),
+            values: Values::new(),
+            edges_in_factor_graph: 0,
         })
     }
 
@@ -347,6 +375,15 @@ where
         if self.scans.is_empty() {
             return Err(PipelineError::NoScans);
         }
+        if self.config.variant.switches().pgo && self.stages.optimizer.is_incremental() {
+            // iterate the incremental solution to its fixed point
+            for _ in 0..self.config.graph.final_iterations {
+                let summary = self.optimize(now, false)?;
+                if summary.converged() {
+                    break;
+                }
+            }
+        }
         self.summary.duration_s = match (self.first_time, self.last_time) {
             (Some(a), Some(b)) => b.seconds_since(a),
             _ => 0.0,
@@ -370,6 +407,13 @@ where
     }
 
     fn process_scan(&mut self, scan: &ScanEvent) -> Result<(), PipelineError> {
+        let clock = Instant::now();
+        let out = self.process_scan_inner(scan);
+        self.summary.scan_times_ms.push((clock.elapsed().as_secs_f64() * 1e3) as f32);
+        out
+    }
+
+    fn process_scan_inner(&mut self, scan: &ScanEvent) -> Result<(), PipelineError> {
         let stamp = scan.scan.stamp;
         let base_from_sensor = planar(&scan.base_from_sensor);
         let odom = self.odom_pose_at(scan);
@@ -447,7 +491,10 @@ where
                 registered,
             });
             if self.config.variant.switches().pgo {
-                self.close_loops(id, stamp, &points)?;
+                let optimized = self.close_loops(id, stamp, &points)?;
+                if !optimized && self.stages.optimizer.is_incremental() && id > 0 {
+                    self.optimize(stamp, false)?;
+                }
             }
         } else {
             let (Some(kf), Some(kf_odom)) = (self.graph.last(), self.last_keyframe_odom) else {
@@ -487,12 +534,14 @@ where
         self.drift_covariance = ad * self.drift_covariance * ad.transpose() + cov;
     }
 
+    /// Searches closures of keyframe `id`, adds the usable ones and optimises if any was
+    /// added (returns whether it optimised).
     fn close_loops(
         &mut self,
         id: u64,
         stamp: Timestamp,
         points: &[Point2<f64>],
-    ) -> Result<(), PipelineError> {
+    ) -> Result<bool, PipelineError> {
         let world = self.graph.keyframes()[id as usize].world_from_sensor;
         self.stages
             .loop_closer
@@ -527,26 +576,42 @@ where
             }
         }
         if added {
-            self.optimize(stamp)?;
+            self.optimize(stamp, true)?;
         }
-        Ok(())
+        Ok(added)
     }
 
-    fn optimize(&mut self, stamp: Timestamp) -> Result<(), PipelineError> {
-        let (graph, mut values) = self.graph.factor_graph(
+    /// Optimises the graph (with an incremental optimiser: updates it with the factors added
+    /// since the last call); `closed`: a loop closure was added, so the latest keyframe is
+    /// now held by the map and its drift starts again.
+    fn optimize(
+        &mut self,
+        stamp: Timestamp,
+        closed: bool,
+    ) -> Result<OptimizationSummary, PipelineError> {
+        self.graph.extend_factor_graph(
             &self.stages.factors,
             self.config.graph.prior_sigma,
             self.loop_kernel,
             stamp,
+            &mut self.factor_graph,
+            &mut self.values,
+            &mut self.edges_in_factor_graph,
         )?;
+        if !self.stages.optimizer.is_incremental() {
+            // A batch solve starts from the keyframes' poses as they are (renormalised).
+            for k in self.graph.keyframes() {
+                self.values.update(crate::graph::keyframe_key(k.id), k.world_from_sensor)?;
+            }
+        }
         let summary = self
             .stages
             .optimizer
-            .optimize(&graph, &mut values)
+            .optimize(&self.factor_graph, &mut self.values)
             .map_err(|e| stage_err("pose-graph optimiser", stamp)(Box::new(e)))?;
-        self.graph.update_from(&values)?;
+        self.graph.update_from(&self.values)?;
         self.summary.optimizations += 1;
-        self.summary.last_optimization = Some(summary);
+        self.summary.last_optimization = Some(summary.clone());
         let poses: Vec<(u64, Se2)> =
             self.graph.keyframes().iter().map(|k| (k.id, k.world_from_sensor)).collect();
         self.stages.loop_closer.update_poses(&poses);
@@ -555,9 +620,11 @@ where
             self.stages.odometry.correct(&corrected_from_world);
             self.last_keyframe_odom = Some(last.world_from_sensor);
         }
-        // The map now holds the latest keyframe: its drift relative to the map starts again.
-        self.drift_covariance = Matrix3::zeros();
-        Ok(())
+        if closed {
+            // The map now holds the latest keyframe: its drift relative to it starts again.
+            self.drift_covariance = Matrix3::zeros();
+        }
+        Ok(summary)
     }
 }
 

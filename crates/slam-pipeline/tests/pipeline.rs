@@ -182,6 +182,39 @@ fn the_loop_search_gets_the_drift_accumulated_since_the_last_closure() {
 }
 
 #[test]
+fn an_incremental_optimiser_is_updated_at_every_keyframe_with_the_graph_grown_by_its_edges() {
+    let mut st = stages(FakeOdometry::new(path(13), 3));
+    st.optimizer.incremental = true;
+    st.loop_closer.closures.insert(2, vec![(0, Se2::identity())]);
+    let (out, st) = run(Variant::LloaPgo, st, scans(13));
+    assert_eq!(out.summary.keyframes, 5);
+    // keyframes 1..4, each with its odometry edge (keyframe 2 with its closure too), then one
+    // final iteration at the end (the stub converges at once)
+    let factors: Vec<usize> = st.optimizer.graphs.iter().map(|(f, _)| *f).collect();
+    assert_eq!(factors, vec![2, 4, 5, 6, 6], "prior + edges, appended: {:?}", st.optimizer.graphs);
+    let variables: Vec<usize> = st.optimizer.graphs.iter().map(|(_, v)| *v).collect();
+    assert_eq!(variables, vec![2, 3, 4, 5, 5]);
+    assert_eq!(out.summary.optimizations, 5);
+    // a batch optimiser is called only for the closure
+    let mut st = stages(FakeOdometry::new(path(13), 3));
+    st.loop_closer.closures.insert(2, vec![(0, Se2::identity())]);
+    let (out, st) = run(Variant::LloaPgo, st, scans(13));
+    assert_eq!(st.optimizer.graphs, vec![(4, 3)]);
+    assert_eq!(out.summary.optimizations, 1);
+}
+
+#[test]
+fn every_scan_has_a_processing_time() {
+    let (out, _) = run(Variant::LloaPgo, stages(FakeOdometry::new(path(10), 3)), scans(10));
+    let s = &out.summary;
+    assert_eq!(s.scan_times_ms.len(), 10);
+    assert!(s.scan_times_ms.iter().all(|t| t.is_finite() && *t >= 0.0));
+    let (p50, max) = (s.scan_time_quantile_ms(0.5).unwrap(), s.scan_time_quantile_ms(1.0).unwrap());
+    assert!(p50 <= max);
+    assert_eq!(max, f64::from(s.scan_times_ms.iter().copied().fold(0.0f32, f32::max)));
+}
+
+#[test]
 fn embedded_odometry_poses_give_the_motion_guess() {
     let odom: Vec<Se2> = (0..5).map(|i| Se2::new(0.3 * i as f64, 0.0, 0.1 * i as f64)).collect();
     let events: Vec<_> = (0..5).map(|i| scan_event(secs(0.1 * i as f64), Some(odom[i]))).collect();
@@ -267,7 +300,11 @@ fn the_same_input_gives_the_same_output_on_any_thread() {
         st.loop_closer.closures.insert(5, vec![(1, Se2::new(0.1, 0.0, 0.0))]);
         st.loop_closer.closures.insert(9, vec![(2, Se2::new(0.0, 0.1, 0.0))]);
         st.optimizer.targets.insert(5, Se2::new(1.0, 2.0, 0.1));
-        run(Variant::LloaPgo, st, scans(40)).0
+        let mut out = run(Variant::LloaPgo, st, scans(40)).0;
+        // wall times are measurements, not results
+        assert_eq!(out.summary.scan_times_ms.len(), 40);
+        out.summary.scan_times_ms.clear();
+        out
     };
     let here = go();
     let threads: Vec<_> = (0..3).map(|_| std::thread::spawn(go)).collect();

@@ -206,6 +206,8 @@ impl PoseGraphFactors for TestFactors {
 pub struct StubOptimizer {
     pub targets: BTreeMap<u32, Se2>,
     pub graphs: Vec<(usize, usize)>,
+    /// What `is_incremental` answers.
+    pub incremental: bool,
 }
 
 impl GraphOptimizer for StubOptimizer {
@@ -230,6 +232,9 @@ impl GraphOptimizer for StubOptimizer {
             iterations: 1,
             termination: Termination::RelativeDecrease,
         })
+    }
+    fn is_incremental(&self) -> bool {
+        self.incremental
     }
 }
 
