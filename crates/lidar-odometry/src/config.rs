@@ -395,6 +395,12 @@ pub struct LoopClosureConfig {
     pub max_candidates: usize,
     /// Keyframes on each side of a candidate that form its submap. Default 5.
     pub submap_keyframes: usize,
+    /// A candidate within this many keyframes of a keyframe that one of the last this-many
+    /// queries closed a loop to is not verified (see [`LoopDetector`](crate::LoopDetector)):
+    /// bounds the verifications, each a correlative search, and the closures per revisit.
+    /// 0 verifies every candidate. Default 3 (Intel's relations error 0.0133 m with 0, 0.0133
+    /// with 3, 0.0137 with 5; ACES 0.0333, 0.0330, 0.0331 m; a third of the closures).
+    pub recent_closure_keyframes: usize,
     /// Grid side of the submap's likelihood grid (m). Default 0.1 (the ICP refinement does the
     /// fine alignment; 0.05 made the search three times slower on ACES for fewer closures).
     pub grid_resolution_m: f64,
@@ -470,6 +476,7 @@ impl Default for LoopClosureConfig {
             max_search_radius_m: 10.0,
             max_candidates: 3,
             submap_keyframes: 5,
+            recent_closure_keyframes: 3,
             grid_resolution_m: 0.1,
             likelihood_sigma_m: 0.1,
             search_linear_m: 2.0,

@@ -44,7 +44,11 @@ pub struct CandidateReport {
 /// `r = min(search_radius_m + k σ, max_search_radius_m)` of the query's, where `σ²` is the
 /// largest eigenvalue of the position block of the query's covariance (`k =
 /// uncertainty_sigmas`; `σ = 0` without one). They are taken nearest first, at most
-/// `max_candidates`, no two anchors within `submap_keyframes` of each other.
+/// `max_candidates`, no two anchors within `submap_keyframes` of each other, and none within
+/// `recent_closure_keyframes` of a keyframe that one of the last `recent_closure_keyframes`
+/// queries closed to: that place and this one are held together by that closure and the
+/// odometry since, so a second closure between them would cost a verification (the search's
+/// main cost) and an optimisation and add little the graph lacks.
 ///
 /// **Verification** of a candidate `c`: its submap is the keyframes `c ± submap_keyframes`
 /// (eligible ones only) in `c`'s frame; the query's points are matched against the submap's
@@ -64,6 +68,10 @@ pub struct LoopDetector {
     icp: PointToLineIcp,
     keyframes: Vec<StoredKeyframe>,
     last_reports: Vec<CandidateReport>,
+    /// The closures returned for recent queries, `(matched, query)`, oldest first.
+    recent_closures: std::collections::VecDeque<(u64, u64)>,
+    /// Candidates skipped as near a recent closure.
+    skipped_near_closures: usize,
 }
 
 impl LoopDetector {
@@ -71,7 +79,14 @@ impl LoopDetector {
     pub fn new(config: LoopClosureConfig) -> Result<Self, LidarError> {
         config.validate()?;
         let icp = PointToLineIcp::new(config.icp.clone())?;
-        Ok(Self { config, icp, keyframes: Vec::new(), last_reports: Vec::new() })
+        Ok(Self {
+            config,
+            icp,
+            keyframes: Vec::new(),
+            last_reports: Vec::new(),
+            recent_closures: std::collections::VecDeque::new(),
+            skipped_near_closures: 0,
+        })
     }
     /// The configuration.
     pub fn config(&self) -> &LoopClosureConfig {
@@ -88,6 +103,11 @@ impl LoopDetector {
     /// The current pose estimate of a keyframe.
     pub fn pose(&self, id: u64) -> Option<Se2> {
         self.index(id).map(|i| self.keyframes[i].pose)
+    }
+    /// Candidates not verified so far because they lay near a recent closure
+    /// (`recent_closure_keyframes`).
+    pub fn skipped_near_closures(&self) -> usize {
+        self.skipped_near_closures
     }
     /// What the last [`LoopCloser::detect`] made of each candidate it verified.
     pub fn last_reports(&self) -> &[CandidateReport] {
@@ -286,6 +306,10 @@ impl LoopCloser for LoopDetector {
             None => (0.0, 0.0),
         };
         let cfg = &self.config;
+        let window = cfg.recent_closure_keyframes as u64;
+        while self.recent_closures.front().is_some_and(|(_, q)| query.saturating_sub(*q) > window) {
+            self.recent_closures.pop_front();
+        }
         let Some(last_eligible) = qi.checked_sub(cfg.skip_recent_keyframes + 1) else {
             return Ok(Vec::new());
         };
@@ -305,6 +329,12 @@ impl LoopCloser for LoopDetector {
                 break;
             }
             if anchors.iter().all(|a| a.abs_diff(i) > cfg.submap_keyframes) {
+                let id = self.keyframes[i].id;
+                if window > 0 && self.recent_closures.iter().any(|(m, _)| m.abs_diff(id) <= window)
+                {
+                    self.skipped_near_closures += 1;
+                    continue;
+                }
                 anchors.push(i);
             }
         }
@@ -315,6 +345,9 @@ impl LoopCloser for LoopDetector {
             closures.extend(closure);
         }
         closures.sort_by(|a, b| b.score.total_cmp(&a.score).then(a.matched.cmp(&b.matched)));
+        if window > 0 {
+            self.recent_closures.extend(closures.iter().map(|c| (c.matched, c.query)));
+        }
         Ok(closures)
     }
 }

@@ -247,3 +247,56 @@ fn a_closure_that_only_a_shallow_niche_fixes_along_a_corridor_is_rejected() {
     assert!(n > 0, "{reasons:?}");
     assert!(errors.iter().all(|e| *e < 0.02), "{errors:?}");
 }
+
+/// Per query: the matched keyframes of its closures, the candidates it verified.
+type QueryOutcome = (Vec<u64>, Vec<u64>);
+
+/// Queries `ids` in turn at their true poses (the estimate is the truth), the scans from their
+/// worlds; returns per query the matched keyframes of its closures and the candidates it
+/// verified, and how many candidates were skipped as near a recent closure.
+fn query_sequence(
+    cfg: LoopClosureConfig,
+    queries: &[(u64, Se2, &World)],
+) -> (Vec<QueryOutcome>, usize) {
+    let (mut det, _) = detector_with_room(cfg);
+    let mut rng = slam_testkit::rng(31);
+    let mut out = Vec::new();
+    for (id, truth, world) in queries {
+        let scan =
+            common::noisy(&world.scan(truth, 181, std::f64::consts::PI, 30.0), 0.01, &mut rng);
+        det.add_keyframe(*id, Timestamp::from_nanos(*id as i64 * 1_000_000_000), &scan, truth)
+            .unwrap();
+        let closures = det.detect(*id, None).unwrap();
+        let verified = det.last_reports().iter().map(|r| r.matched).collect();
+        out.push((closures.iter().map(|c| c.matched).collect(), verified));
+    }
+    (out, det.skipped_near_closures())
+}
+
+#[test]
+fn a_place_closed_by_a_recent_query_is_not_verified_again_but_another_place_is() {
+    let room = common::room();
+    let mut far = World::new();
+    far.add_box(96.0, -3.0, 104.0, 3.0).add_box(99.0, 0.0, 99.5, 1.0);
+    // two queries in the room, one in the far room, then the room again after the window
+    let queries = [
+        (100, Se2::new(0.6, -0.2, 0.3), &room),
+        (101, Se2::new(0.8, -0.15, 0.3), &room),
+        (102, Se2::new(97.6, -1.0, 0.0), &far),
+        (106, Se2::new(0.9, -0.1, 0.3), &room),
+    ];
+    let near = |a: &[u64], b: &[u64]| a.iter().any(|x| b.iter().any(|y| x.abs_diff(*y) <= 3));
+    let (q, skipped) =
+        query_sequence(LoopClosureConfig { recent_closure_keyframes: 3, ..config() }, &queries);
+    assert!(!q[0].0.is_empty(), "the first revisit is closed: {q:?}");
+    assert!(skipped > 0);
+    assert!(!near(&q[1].1, &q[0].0), "the next query verifies nothing near those: {q:?}");
+    assert!(!q[2].0.is_empty(), "another place is still closed: {q:?}");
+    assert!(near(&q[3].1, &q[0].0), "the room again, 6 queries later, is verified: {q:?}");
+    // without the rule, the next query verifies the same place again
+    let (all, skipped) =
+        query_sequence(LoopClosureConfig { recent_closure_keyframes: 0, ..config() }, &queries);
+    assert_eq!(skipped, 0);
+    assert!(near(&all[1].1, &all[0].0), "{all:?}");
+    assert!(all.iter().all(|(c, _)| !c.is_empty()), "{all:?}");
+}
