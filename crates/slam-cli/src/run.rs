@@ -172,8 +172,9 @@ impl PoseGraphFactors for PgoFactors {
 
 /// Where the events come from.
 enum Source {
-    /// A built-in scenario, simulated in memory, with its ground truth.
-    Sim { name: String, events: Vec<SensorEvent>, truth: Trajectory<Se3> },
+    /// A built-in scenario, simulated sweep by sweep as the pipeline consumes it (a long run
+    /// holds no more than its own state), its ground truth recorded on the way.
+    Sim { name: String, sim: Box<slam_sim::Simulation> },
     /// A CARMEN log, streamed.
     Carmen(PathBuf),
     /// A `slam sim` folder, streamed, with its ground truth.
@@ -201,37 +202,36 @@ fn simulated(spec: &str) -> Result<Source> {
         duration_s,
         ..slam_sim::SimConfig::new(scenario, 1)
     })?;
+    Ok(Source::Sim { name: scenario.name().to_owned(), sim: Box::new(sim) })
+}
+
+/// The simulation's scans (sensor = body) and wheel odometry merged into one stream, each scan
+/// simulated when the stream reaches it; the true body pose at each scan's stamp is pushed
+/// into `truth`.
+fn simulated_events<'a>(
+    sim: &'a slam_sim::Simulation,
+    truth: &'a std::cell::RefCell<Vec<StampedPose<Se3>>>,
+) -> impl Iterator<Item = Result<SensorEvent, slam_pipeline::MergeError<slam_sim::SimError>>> + 'a {
     let max_range_m = sim.config().lidar.max_range_m;
-    let mut scans = Vec::with_capacity(sim.n_sweeps());
-    let mut truth = Vec::with_capacity(sim.n_sweeps());
-    for i in 0..sim.n_sweeps() {
+    type Stream<'s> = Box<dyn Iterator<Item = Result<SensorEvent, slam_sim::SimError>> + 's>;
+    let scans: Stream<'a> = Box::new((0..sim.n_sweeps()).map(move |i| {
         let sweep = sim.sweep(i)?;
         let scan = sweep.to_timed_scan()?;
-        truth.push(StampedPose {
+        truth.borrow_mut().push(StampedPose {
             t: scan.stamp,
             pose: se3_of(&sim.route().state_at(scan.stamp).world_from_body),
         });
-        scans.push(Ok::<_, std::convert::Infallible>(SensorEvent::Scan(ScanEvent {
+        Ok(SensorEvent::Scan(ScanEvent {
             beams: sweep.beams.len(),
             scan,
             base_from_sensor: Se3::identity(),
             max_range_m,
             odom_from_base: None,
-        })));
-    }
-    let odometry: Vec<_> = sim
-        .odometry()
-        .into_iter()
-        .map(|r| Ok::<_, std::convert::Infallible>(SensorEvent::Odometry(r.odometry)))
-        .collect();
-    let events = merge_streams([scans.into_iter(), odometry.into_iter()])
-        .collect::<Result<Vec<_>, _>>()
-        .context("merging the simulated streams")?;
-    Ok(Source::Sim {
-        name: scenario.name().to_owned(),
-        events,
-        truth: Trajectory::from_poses(truth)?,
-    })
+        }))
+    }));
+    let odometry: Stream<'a> =
+        Box::new(sim.odometry().into_iter().map(|r| Ok(SensorEvent::Odometry(r.odometry))));
+    merge_streams([scans, odometry])
 }
 
 fn source(dataset: &str) -> Result<Source> {
@@ -307,18 +307,17 @@ pub(crate) fn run(args: &RunArgs) -> Result<Value> {
     let pipeline = Pipeline::new(config.pipeline.clone(), stages)?;
     let started = Instant::now();
     let (output, truth, name) = match source {
-        Source::Sim { name, events, truth } => {
-            let (t0, t1) = (events.first().map(|e| e.time()), events.last().map(|e| e.time()));
-            let total = t0.zip(t1).map(|(a, b)| b.seconds_since(a));
-            let bar = progress_bar(total);
-            let out =
-                pipeline.run(events.into_iter().map(Ok::<_, std::convert::Infallible>), |t| {
-                    if let Some(t0) = t0 {
-                        bar.set_position((t.seconds_since(t0) * 10.0) as u64);
-                    }
-                });
+        Source::Sim { name, sim } => {
+            let bar = progress_bar(Some(sim.config().duration_s));
+            let truth = std::cell::RefCell::new(Vec::with_capacity(sim.n_sweeps()));
+            let mut t0 = None;
+            let out = pipeline.run(simulated_events(&sim, &truth), |t| {
+                let t0 = *t0.get_or_insert(t);
+                bar.set_position((t.seconds_since(t0) * 10.0) as u64);
+            });
             bar.finish_and_clear();
-            (out?, Some(truth), format!("sim:{name}"))
+            let out = out.context("running the simulation")?;
+            (out, Some(Trajectory::from_poses(truth.into_inner())?), format!("sim:{name}"))
         }
         Source::Carmen(path) => {
             let events = slam_datasets::carmen_events(&path, Default::default())
