@@ -1,7 +1,8 @@
 //! `cargo xtask bench slam`: wall time and real-time factor of `slam run` (variant lloa-pgo,
 //! default configuration) on every shared log: `$SLAM_DATA/carmen/intel.clf.bz2` and
 //! `aces.clf.bz2`. One measurement run; with `--json` the last stdout line is one JSON object
-//! `{"logs": [{log, duration_s, wall_s, realtime_factor, keyframes, loop_closures}]}` (xtask
+//! `{"logs": [{log, duration_s, wall_s, realtime_factor, keyframes, loop_closures,
+//! scan_time_ms: {p50, p99, max}}]}` (xtask
 //! takes medians over runs). Each log runs the release `slam` binary as a user would, in one
 //! process, single-threaded pipeline; `wall_s` is the binary's own pipeline time (reading and
 //! decompressing the log included, writing the outputs not).
@@ -51,6 +52,7 @@ fn main() {
             "realtime_factor": report["realtime_factor"],
             "keyframes": report["keyframes"],
             "loop_closures": report["loop_closures"],
+            "scan_time_ms": report["scan_time_ms"],
         }));
         if !json {
             eprintln!(
