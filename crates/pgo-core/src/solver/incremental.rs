@@ -122,7 +122,7 @@ struct Column {
 ///
 /// Each [`update`](Self::update) takes the caller's [`FactorGraph`], which must extend the
 /// graph of the previous update (factors are only appended: the first factors keep their
-/// keys; checked), and the values, from which the initial guesses of new variables are read.
+/// keys; the length and the newest factor's keys are checked), and the values, from which the initial guesses of new variables are read.
 /// [`GraphOptimizer::optimize`] is an update followed by writing the estimate into `values`;
 /// a graph that does not extend the previous one starts the optimiser again from scratch.
 #[derive(Debug, Default)]
@@ -425,12 +425,10 @@ impl IncrementalOptimizer {
 
     /// Writes the estimate of every variable into `values` (inserting missing ones).
     pub fn write_estimate(&self, values: &mut Values) {
-        for (key, var) in self.theta.iter() {
-            let mut value = var.clone_boxed();
-            if let Some(&v) = self.index.get(&key) {
-                value.retract_in_place(&self.delta[v]);
+        for key in self.theta.keys() {
+            if let Ok(value) = self.estimate_of(key) {
+                values.insert_boxed(key, value);
             }
-            values.insert_boxed(key, value);
         }
     }
 
@@ -442,7 +440,7 @@ impl IncrementalOptimizer {
     /// brings no new factor (a request to iterate further).
     ///
     /// Errors: [`PgoError::GraphNotExtended`] when `graph` has fewer factors than were taken
-    /// in or one of them has other keys; a new variable missing from `values`; a factor that
+    /// in or the newest of them has other keys; a new variable missing from `values`; a factor that
     /// names a variable twice or cannot be evaluated; [`PgoError::IndefiniteVariable`] when a
     /// variable is not determined by its factors (a free gauge: fix a variable or add a prior).
     /// After an error the optimiser is empty, as after [`clear`](Self::clear).
@@ -467,7 +465,10 @@ impl IncrementalOptimizer {
         if factors.len() < self.factors.len() {
             return Err(PgoError::GraphNotExtended { factor: factors.len() });
         }
-        for (i, (f, c)) in factors.iter().zip(&self.factors).enumerate() {
+        // The contract is checked where it is cheap: the length above and the keys of the
+        // newest factor taken in (a full check would cost O(factors) on every update).
+        let newest = self.factors.len().saturating_sub(1);
+        for (i, (f, c)) in factors.iter().zip(&self.factors).enumerate().skip(newest) {
             let same = f.keys().len() == c.vars.len()
                 && f.keys().iter().zip(&c.vars).all(|(k, v)| match v {
                     Some(v) => self.keys[*v] == *k,
@@ -950,9 +951,7 @@ impl GraphOptimizer for IncrementalOptimizer {
         } else {
             for v in 0..self.keys.len() {
                 if std::mem::take(&mut self.dirty[v]) {
-                    let mut value = self.theta.get_dyn(self.keys[v])?.clone_boxed();
-                    value.retract_in_place(&self.delta[v]);
-                    values.insert_boxed(self.keys[v], value);
+                    values.insert_boxed(self.keys[v], self.estimate_of(self.keys[v])?);
                 }
             }
         }
