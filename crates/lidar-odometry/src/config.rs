@@ -401,6 +401,18 @@ pub struct LoopClosureConfig {
     /// 0 verifies every candidate. Default 3 (Intel's relations error 0.0133 m with 0, 0.0133
     /// with 3, 0.0137 with 5; ACES 0.0333, 0.0330, 0.0331 m; a third of the closures).
     pub recent_closure_keyframes: usize,
+    /// A candidate whose closure's expected information gain `½ ln det(I + Σ Ω)` (nats; `Σ`
+    /// the query's covariance relative to it, `Ω` a closure's information from
+    /// `expected_closure_sigmas`) is below this is redundant and not verified (see
+    /// [`LoopDetector`](crate::LoopDetector)). 0 verifies every candidate. Default 0.6
+    /// (Intel's relations error 0.0134 m with 0 and 0.3, 0.0135 with 0.6, 0.0137 with 1, the
+    /// closures 959, 959, 540, 251; ACES 0.0329, 0.0329, 0.0332, 0.0370 m; on `sim:office:600`
+    /// 0.6 verifies a third of the candidates 0 does, 1 a seventh; the uncertainty relative
+    /// to a candidate comes from the back end's marginals, see `slam-pipeline`).
+    pub min_information_gain_nats: f64,
+    /// Standard deviations `(x m, y m, θ rad)` of a verified closure, for the information
+    /// gain. Default `[0.05, 0.05, 0.02]` (the pipeline's floor on a closure's covariance).
+    pub expected_closure_sigmas: [f64; 3],
     /// Grid side of the submap's likelihood grid (m). Default 0.1 (the ICP refinement does the
     /// fine alignment; 0.05 made the search three times slower on ACES for fewer closures).
     pub grid_resolution_m: f64,
@@ -477,6 +489,8 @@ impl Default for LoopClosureConfig {
             max_candidates: 3,
             submap_keyframes: 5,
             recent_closure_keyframes: 3,
+            min_information_gain_nats: 0.6,
+            expected_closure_sigmas: [0.05, 0.05, 0.02],
             grid_resolution_m: 0.1,
             likelihood_sigma_m: 0.1,
             search_linear_m: 2.0,
@@ -527,6 +541,24 @@ impl LoopClosureConfig {
             self.max_candidates >= 1,
             "at least 1",
         )?;
+        check(
+            "loop_closure.min_information_gain_nats",
+            self.min_information_gain_nats,
+            self.min_information_gain_nats >= 0.0,
+            "non-negative",
+        )?;
+        for (i, s) in self.expected_closure_sigmas.iter().enumerate() {
+            check(
+                [
+                    "loop_closure.expected_closure_sigmas[0]",
+                    "loop_closure.expected_closure_sigmas[1]",
+                    "loop_closure.expected_closure_sigmas[2]",
+                ][i],
+                *s,
+                *s > 0.0,
+                "positive",
+            )?;
+        }
         check(
             "loop_closure.grid_resolution_m",
             self.grid_resolution_m,

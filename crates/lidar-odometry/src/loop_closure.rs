@@ -3,7 +3,7 @@
 
 use nalgebra::{DMatrix, Matrix2, Point2};
 use slam_core::stages::LoopClosure;
-use slam_core::{LieGroup, LoopCloser, Se2, Timestamp};
+use slam_core::{LieGroup, LoopCloser, RelativeUncertainty, Se2, Timestamp};
 
 use crate::config::LoopClosureConfig;
 use crate::correlative::{LikelihoodGrid, SearchWindow, correlative_match_with_runner_up};
@@ -15,8 +15,13 @@ use crate::icp::{LineMap, PointToLineIcp};
 struct StoredKeyframe {
     id: u64,
     stamp: Timestamp,
-    points: Vec<Point2<f64>>,
+    /// Downsampled, sensor frame, `f32` (millimetres need no more within a scan's range).
+    points: Vec<[f32; 2]>,
     pose: Se2,
+}
+
+fn widen(p: &[f32; 2]) -> Point2<f64> {
+    Point2::new(f64::from(p[0]), f64::from(p[1]))
 }
 
 /// What became of one verified candidate (for diagnostics and tests).
@@ -41,20 +46,29 @@ pub struct CandidateReport {
 ///
 /// **Candidates** for a query keyframe are the older keyframes (not among the
 /// `skip_recent_keyframes` before it) whose estimated position lies within
-/// `r = min(search_radius_m + k σ, max_search_radius_m)` of the query's, where `σ²` is the
-/// largest eigenvalue of the position block of the query's covariance (`k =
-/// uncertainty_sigmas`; `σ = 0` without one). They are taken nearest first, at most
-/// `max_candidates`, no two anchors within `submap_keyframes` of each other, and none within
+/// `r = min(search_radius_m + k σ_q, max_search_radius_m)` of the query's, where `σ_q²` is the
+/// largest eigenvalue of the position block of the query's own covariance, its drift since
+/// its last closure ([`RelativeUncertainty::query_covariance`]; `k = uncertainty_sigmas`;
+/// `σ_q = 0` without one). They are taken nearest first, at most `max_candidates`, no two within `submap_keyframes` of each
+/// other or of a place already considered for this query, and none within
 /// `recent_closure_keyframes` of a keyframe that one of the last `recent_closure_keyframes`
-/// queries closed to: that place and this one are held together by that closure and the
-/// odometry since, so a second closure between them would cost a verification (the search's
-/// main cost) and an optimisation and add little the graph lacks.
+/// queries closed to. A candidate whose closure would carry little information the graph
+/// lacks is not verified (a verification is the search's main cost, and the closure would
+/// cost an optimisation): with `Σ` the relative covariance and `Ω` the information of a
+/// closure of standard deviations `expected_closure_sigmas`, the expected gain is
+/// `½ ln det(I + Σ Ω)` (the mutual information between the closure and the relative pose,
+/// for Gaussians), and a candidate below `min_information_gain_nats` is redundant: the graph
+/// already ties that place to the query as well as a closure would. A place last seen before
+/// a long detour keeps a large `Σ` however recently the query closed a loop elsewhere, and a
+/// revisit missed once (an occluded scan) stays informative, so a later keyframe finds it.
 ///
 /// **Verification** of a candidate `c`: its submap is the keyframes `c ± submap_keyframes`
 /// (eligible ones only) in `c`'s frame; the query's points are matched against the submap's
 /// likelihood grid by [`correlative_match`](crate::correlative_match) around the prior
 /// `T̂ = X_c⁻¹ X_q` within `clamp(kσ, search_linear_m, max_search_linear_m)` and
-/// `max(search_angular_rad, kσ_θ)`;
+/// `max(search_angular_rad, kσ_θ)`, with `σ`, `σ_θ` from the covariance relative to `c`
+/// ([`RelativeUncertainty::relative_covariance`]: the window grows with the drift since `c`
+/// was last seen, not since the last closure anywhere);
 /// a score below `min_score` rejects it, and so does a runner-up (the best pose more than
 /// `ambiguity_separation_m` from the match) scoring above `max_runner_up_ratio` times the
 /// match's score: the scan fits two places of the submap. The best pose is refined by point-to-line ICP against
@@ -72,6 +86,12 @@ pub struct LoopDetector {
     recent_closures: std::collections::VecDeque<(u64, u64)>,
     /// Candidates skipped as near a recent closure.
     skipped_near_closures: usize,
+    /// Candidates skipped as redundant (expected information gain below the threshold).
+    skipped_redundant: usize,
+    /// Relative covariances asked of the uncertainty.
+    uncertainty_queries: usize,
+    /// Candidates verified.
+    verified: usize,
 }
 
 impl LoopDetector {
@@ -86,6 +106,9 @@ impl LoopDetector {
             last_reports: Vec::new(),
             recent_closures: std::collections::VecDeque::new(),
             skipped_near_closures: 0,
+            skipped_redundant: 0,
+            uncertainty_queries: 0,
+            verified: 0,
         })
     }
     /// The configuration.
@@ -109,6 +132,32 @@ impl LoopDetector {
     pub fn skipped_near_closures(&self) -> usize {
         self.skipped_near_closures
     }
+    /// Candidates not verified so far because a closure to them would have carried less than
+    /// `min_information_gain_nats` (they were tied to the query already).
+    pub fn skipped_redundant(&self) -> usize {
+        self.skipped_redundant
+    }
+    /// Bytes held: the keyframes with their downsampled points and the recent closures.
+    pub fn heap_bytes(&self) -> usize {
+        use std::mem::size_of;
+        self.keyframes.capacity() * size_of::<StoredKeyframe>()
+            + self
+                .keyframes
+                .iter()
+                .map(|k| k.points.capacity() * size_of::<[f32; 2]>())
+                .sum::<usize>()
+            + self.recent_closures.capacity() * size_of::<(u64, u64)>()
+            + self.last_reports.capacity() * size_of::<CandidateReport>()
+    }
+    /// Candidates verified so far (each a correlative search).
+    pub fn verified(&self) -> usize {
+        self.verified
+    }
+    /// Relative covariances asked of the [`RelativeUncertainty`] so far (one per place
+    /// considered).
+    pub fn uncertainty_queries(&self) -> usize {
+        self.uncertainty_queries
+    }
     /// What the last [`LoopCloser::detect`] made of each candidate it verified.
     pub fn last_reports(&self) -> &[CandidateReport] {
         &self.last_reports
@@ -120,14 +169,37 @@ impl LoopDetector {
 
     /// `(position σ, heading σ)` from a 3×3 covariance.
     fn sigmas(cov: &DMatrix<f64>) -> Result<(f64, f64), LidarError> {
+        Self::check_covariance(cov)?;
+        let block = Matrix2::new(cov[(0, 0)], cov[(0, 1)], cov[(1, 0)], cov[(1, 1)]);
+        let l = block.symmetric_eigen().eigenvalues.max().max(0.0);
+        Ok((l.sqrt(), cov[(2, 2)].max(0.0).sqrt()))
+    }
+
+    fn check_covariance(cov: &DMatrix<f64>) -> Result<(), LidarError> {
         if cov.nrows() != 3 || cov.ncols() != 3 || cov.iter().any(|v| !v.is_finite()) {
             return Err(LidarError::NonFinite {
                 what: "loop-search uncertainty (a finite 3×3 covariance)",
             });
         }
-        let block = Matrix2::new(cov[(0, 0)], cov[(0, 1)], cov[(1, 0)], cov[(1, 1)]);
-        let l = block.symmetric_eigen().eigenvalues.max().max(0.0);
-        Ok((l.sqrt(), cov[(2, 2)].max(0.0).sqrt()))
+        Ok(())
+    }
+
+    /// `½ ln det(I + Σ Ω)` for the expected closure information `Ω` (nats); a covariance that
+    /// is not positive semi-definite counts as unknown (infinite gain).
+    fn information_gain(&self, cov: &DMatrix<f64>) -> f64 {
+        let s = self.config.expected_closure_sigmas;
+        let root = nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(
+            1.0 / s[0],
+            1.0 / s[1],
+            1.0 / s[2],
+        ));
+        let sigma = nalgebra::Matrix3::from_iterator(cov.iter().copied());
+        // det(I + Σ Ω) = det(I + Ω^½ Σ Ω^½), symmetric positive definite for Σ ⪰ 0
+        let m = nalgebra::Matrix3::identity() + root * sigma * root;
+        match m.cholesky() {
+            Some(c) => c.l().diagonal().iter().map(|d| d.ln()).sum(),
+            None => f64::INFINITY,
+        }
     }
 
     fn verify(
@@ -155,7 +227,7 @@ impl LoopDetector {
         let mut submap = Vec::new();
         for k in &self.keyframes[lo..=hi] {
             let c_from_k = c_inv.compose(&k.pose);
-            submap.extend(k.points.iter().map(|p| c_from_k.transform_point(p)));
+            submap.extend(k.points.iter().map(|p| c_from_k.transform_point(&widen(p))));
         }
         let mut submap = voxel_downsample(&submap, cfg.grid_resolution_m);
         let k = cfg.uncertainty_sigmas;
@@ -167,7 +239,7 @@ impl LoopDetector {
         };
         let prior = c_inv.compose(&q.pose);
         let query: Vec<Point2<f64>> =
-            q.points.iter().filter(|p| p.coords.norm() <= cfg.match_range_m).copied().collect();
+            q.points.iter().map(widen).filter(|p| p.coords.norm() <= cfg.match_range_m).collect();
         // only the part of the submap the query can reach from anywhere in the window
         let reach = query.iter().map(|p| p.coords.norm()).fold(0.0, f64::max)
             + window.linear_m
@@ -279,7 +351,10 @@ impl LoopCloser for LoopDetector {
         self.keyframes.push(StoredKeyframe {
             id,
             stamp,
-            points: voxel_downsample(points, self.config.query_voxel_m),
+            points: voxel_downsample(points, self.config.query_voxel_m)
+                .iter()
+                .map(|p| [p.x as f32, p.y as f32])
+                .collect(),
             pose: *world_from_sensor,
         });
         Ok(())
@@ -297,14 +372,10 @@ impl LoopCloser for LoopDetector {
     fn detect(
         &mut self,
         query: u64,
-        uncertainty: Option<&DMatrix<f64>>,
+        uncertainty: &dyn RelativeUncertainty,
     ) -> Result<Vec<LoopClosure<Se2>>, LidarError> {
         self.last_reports.clear();
         let qi = self.index(query).ok_or(LidarError::UnknownKeyframe { id: query })?;
-        let (sigma_xy, sigma_th) = match uncertainty {
-            Some(cov) => Self::sigmas(cov)?,
-            None => (0.0, 0.0),
-        };
         let cfg = &self.config;
         let window = cfg.recent_closure_keyframes as u64;
         while self.recent_closures.front().is_some_and(|(_, q)| query.saturating_sub(*q) > window) {
@@ -313,8 +384,12 @@ impl LoopCloser for LoopDetector {
         let Some(last_eligible) = qi.checked_sub(cfg.skip_recent_keyframes + 1) else {
             return Ok(Vec::new());
         };
+        let sigma_q = match uncertainty.query_covariance(query) {
+            Some(c) => Self::sigmas(&c)?.0,
+            None => 0.0,
+        };
         let radius =
-            (cfg.search_radius_m + cfg.uncertainty_sigmas * sigma_xy).min(cfg.max_search_radius_m);
+            (cfg.search_radius_m + cfg.uncertainty_sigmas * sigma_q).min(cfg.max_search_radius_m);
         let q = self.keyframes[qi].pose.translation();
         let mut near: Vec<(f64, usize)> = self.keyframes[..=last_eligible]
             .iter()
@@ -323,25 +398,43 @@ impl LoopCloser for LoopDetector {
             .filter(|(d, _)| *d <= radius)
             .collect();
         near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        let mut anchors: Vec<usize> = Vec::new();
+        // (index, σ_xy, σ_θ) of the candidates to verify; every place considered
+        let mut anchors: Vec<(usize, f64, f64)> = Vec::new();
+        let mut considered = std::collections::BTreeSet::new();
+        let spacing = cfg.submap_keyframes;
         for (_, i) in near {
             if anchors.len() >= cfg.max_candidates {
                 break;
             }
-            if anchors.iter().all(|a| a.abs_diff(i) > cfg.submap_keyframes) {
-                let id = self.keyframes[i].id;
-                if window > 0 && self.recent_closures.iter().any(|(m, _)| m.abs_diff(id) <= window)
-                {
-                    self.skipped_near_closures += 1;
-                    continue;
-                }
-                anchors.push(i);
+            if considered.range(i.saturating_sub(spacing)..=i + spacing).next().is_some() {
+                continue;
             }
+            let id = self.keyframes[i].id;
+            if window > 0 && self.recent_closures.iter().any(|(m, _)| m.abs_diff(id) <= window) {
+                self.skipped_near_closures += 1;
+                continue;
+            }
+            self.uncertainty_queries += 1;
+            let cov = uncertainty.relative_covariance(query, id);
+            let (sigma_xy, sigma_th) = match &cov {
+                Some(c) => Self::sigmas(c)?,
+                None => (0.0, 0.0),
+            };
+            considered.insert(i);
+            if let Some(c) = &cov
+                && cfg.min_information_gain_nats > 0.0
+                && self.information_gain(c) < cfg.min_information_gain_nats
+            {
+                self.skipped_redundant += 1;
+                continue;
+            }
+            anchors.push((i, sigma_xy, sigma_th));
         }
         let mut closures = Vec::new();
-        for ci in anchors {
+        for (ci, sigma_xy, sigma_th) in anchors {
             let (report, closure) = self.verify(qi, ci, last_eligible, sigma_xy, sigma_th);
             self.last_reports.push(report);
+            self.verified += 1;
             closures.extend(closure);
         }
         closures.sort_by(|a, b| b.score.total_cmp(&a.score).then(a.matched.cmp(&b.matched)));

@@ -67,7 +67,7 @@ fn a_right_candidate_is_accepted_with_the_right_relative_pose() {
     // the estimate has drifted by 0.5 m and 8°
     let estimate = truth.compose(&Se2::new(0.4, -0.3, 0.14));
     det.add_keyframe(100, Timestamp::from_nanos(200_000_000_000), &scan, &estimate).unwrap();
-    let closures = det.detect(100, None).unwrap();
+    let closures = det.detect(100, &()).unwrap();
     assert!(!closures.is_empty(), "no closure: {:?}", det.last_reports());
     for c in &closures {
         let expect = poses[c.matched as usize].inverse().compose(&truth);
@@ -93,7 +93,7 @@ fn a_similar_looking_but_different_place_is_rejected() {
     let scan =
         common::noisy(&look_alike().scan(&truth, 181, std::f64::consts::PI, 30.0), 0.01, &mut rng);
     det.add_keyframe(100, Timestamp::from_nanos(200_000_000_000), &scan, &truth).unwrap();
-    let closures = det.detect(100, None).unwrap();
+    let closures = det.detect(100, &()).unwrap();
     assert!(closures.is_empty(), "false closure accepted: {closures:?} {:?}", det.last_reports());
     let reports = det.last_reports();
     assert!(!reports.is_empty(), "the candidates were not even tried");
@@ -108,11 +108,11 @@ fn candidates_follow_the_estimate_and_its_uncertainty() {
     // the estimate is 8 m off: outside the default 3 m window, so nothing is tried
     let estimate = Se2::new(0.6, 7.8, 2.0);
     det.add_keyframe(100, Timestamp::from_nanos(200_000_000_000), &scan, &estimate).unwrap();
-    assert!(det.detect(100, None).unwrap().is_empty());
+    assert!(det.detect(100, &()).unwrap().is_empty());
     assert!(det.last_reports().is_empty());
     // with a 2 m position σ, the window grows to 3 + 3·2 m: candidates are tried
     let cov = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![4.0, 4.0, 0.01]));
-    det.detect(100, Some(&cov)).unwrap();
+    det.detect(100, &cov).unwrap();
     assert!(!det.last_reports().is_empty());
     // the most recent keyframes are never candidates, and the far room is not near
     assert!(det.last_reports().iter().all(|r| r.matched < 20), "{:?}", det.last_reports());
@@ -120,7 +120,7 @@ fn candidates_follow_the_estimate_and_its_uncertainty() {
     let moved: Vec<_> =
         (0..20u64).map(|i| (i, Se2::new(0.0, 8.0, 0.0).compose(&det.pose(i).unwrap()))).collect();
     det.update_poses(&moved);
-    let closures = det.detect(100, None).unwrap();
+    let closures = det.detect(100, &()).unwrap();
     assert!(!det.last_reports().is_empty());
     drop(closures);
 }
@@ -128,11 +128,11 @@ fn candidates_follow_the_estimate_and_its_uncertainty() {
 #[test]
 fn bad_input_is_an_error() {
     let (mut det, _) = detector_with_room(config());
-    assert!(matches!(det.detect(77, None), Err(LidarError::UnknownKeyframe { id: 77 })));
+    assert!(matches!(det.detect(77, &()), Err(LidarError::UnknownKeyframe { id: 77 })));
     let err = det.add_keyframe(3, Timestamp::from_nanos(0), &[], &Se2::identity()).unwrap_err();
     assert!(matches!(err, LidarError::KeyframeOrder { id: 3, last: 29 }), "{err}");
     let bad = DMatrix::from_element(2, 2, 1.0);
-    assert!(det.detect(29, Some(&bad)).is_err());
+    assert!(det.detect(29, &bad).is_err());
     let nan = [Point2::new(f64::NAN, 1.0)];
     assert!(det.add_keyframe(40, Timestamp::from_nanos(0), &nan, &Se2::identity()).is_err());
     let cfg = LoopClosureConfig { min_score: 2.0, ..LoopClosureConfig::default() };
@@ -147,7 +147,7 @@ fn detection_is_deterministic() {
         let scan = common::room().scan(&truth, 181, std::f64::consts::PI, 30.0);
         let estimate = truth.compose(&Se2::new(0.3, 0.2, -0.1));
         det.add_keyframe(100, Timestamp::from_nanos(1), &scan, &estimate).unwrap();
-        det.detect(100, None).unwrap()
+        det.detect(100, &()).unwrap()
     };
     assert_eq!(run(), run());
     let _ = TAU;
@@ -162,7 +162,7 @@ fn the_refinement_checks_reject_the_look_alike_even_without_a_score_threshold() 
     let scan =
         common::noisy(&look_alike().scan(&truth, 181, std::f64::consts::PI, 30.0), 0.01, &mut rng);
     det.add_keyframe(100, Timestamp::from_nanos(200_000_000_000), &scan, &truth).unwrap();
-    let closures = det.detect(100, None).unwrap();
+    let closures = det.detect(100, &()).unwrap();
     assert!(closures.is_empty(), "false closure accepted: {closures:?} {:?}", det.last_reports());
     assert!(
         det.last_reports().iter().all(|r| r.inlier_ratio.is_some()),
@@ -208,7 +208,7 @@ fn corridor_closures(cfg: LoopClosureConfig, depth_m: f64) -> (usize, Vec<f64>, 
     let scan = common::noisy(&world.scan(&truth, 181, std::f64::consts::PI, 30.0), 0.01, &mut rng);
     let estimate = truth.compose(&Se2::new(-0.3, 0.0, 0.0));
     det.add_keyframe(100, Timestamp::from_nanos(200_000_000_000), &scan, &estimate).unwrap();
-    let closures = det.detect(100, None).unwrap();
+    let closures = det.detect(100, &()).unwrap();
     let errors = closures
         .iter()
         .map(|c| {
@@ -266,7 +266,7 @@ fn query_sequence(
             common::noisy(&world.scan(truth, 181, std::f64::consts::PI, 30.0), 0.01, &mut rng);
         det.add_keyframe(*id, Timestamp::from_nanos(*id as i64 * 1_000_000_000), &scan, truth)
             .unwrap();
-        let closures = det.detect(*id, None).unwrap();
+        let closures = det.detect(*id, &()).unwrap();
         let verified = det.last_reports().iter().map(|r| r.matched).collect();
         out.push((closures.iter().map(|c| c.matched).collect(), verified));
     }
@@ -299,4 +299,120 @@ fn a_place_closed_by_a_recent_query_is_not_verified_again_but_another_place_is()
     assert_eq!(skipped, 0);
     assert!(near(&all[1].1, &all[0].0), "{all:?}");
     assert!(all.iter().all(|(c, _)| !c.is_empty()), "{all:?}");
+}
+
+/// A back end's relative uncertainty as a table: `σ_xy`, `σ_θ` per candidate id range; the
+/// query's own drift since its last closure small (5 cm).
+struct PerCandidate(Vec<(std::ops::Range<u64>, f64, f64)>);
+
+fn diagonal(s: f64, t: f64) -> DMatrix<f64> {
+    DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![s * s, s * s, t * t]))
+}
+
+impl slam_core::RelativeUncertainty for PerCandidate {
+    fn relative_covariance(&self, _query: u64, candidate: u64) -> Option<DMatrix<f64>> {
+        let (_, s, t) = self.0.iter().find(|(r, _, _)| r.contains(&candidate))?;
+        Some(diagonal(*s, *t))
+    }
+    fn query_covariance(&self, _query: u64) -> Option<DMatrix<f64>> {
+        Some(diagonal(0.05, 0.01))
+    }
+}
+
+/// The room revisited after a long detour: the estimate is 2.6 m off the truth, across the
+/// room (the nearest keyframes are within the 3 m radius, the truth beyond a 2 m window). The query has just closed a loop elsewhere (the far room, `σ` 5 cm), so the drift
+/// since the last closure anywhere is small; relative to the room, last seen before the
+/// detour, it is 1.5 m.
+fn detour_query(det: &mut LoopDetector, id: u64, truth: Se2, seed: u64) {
+    let mut rng = slam_testkit::rng(seed);
+    let scan = common::noisy(
+        &common::room().scan(&truth, 181, std::f64::consts::PI, 30.0),
+        0.01,
+        &mut rng,
+    );
+    let estimate = Se2::new(0.0, 2.6, 0.08).compose(&truth);
+    det.add_keyframe(id, Timestamp::from_nanos(id as i64 * 1_000_000_000), &scan, &estimate)
+        .unwrap();
+}
+
+fn drift_since_last_closure() -> DMatrix<f64> {
+    diagonal(0.05, 0.01)
+}
+
+fn relative_to_room() -> PerCandidate {
+    PerCandidate(vec![(0..20, 1.5, 0.05), (20..u64::MAX, 0.05, 0.01)])
+}
+
+#[test]
+fn a_revisit_after_a_long_detour_is_closed_with_the_relative_window_and_missed_with_the_drift() {
+    let truth = Se2::new(0.6, -0.2, 0.3);
+    // with the drift since the last closure the window is 2 m: the room is tried, not matched
+    let (mut det, _) = detector_with_room(config());
+    detour_query(&mut det, 100, truth, 41);
+    assert!(det.detect(100, &drift_since_last_closure()).unwrap().is_empty());
+    assert!(det.last_reports().iter().any(|r| r.matched < 20), "{:?}", det.last_reports());
+    // relative to the room the window is 3·1.5 m (at most 4), and the closure is right
+    let (mut det, poses) = detector_with_room(config());
+    detour_query(&mut det, 100, truth, 41);
+    let closures = det.detect(100, &relative_to_room()).unwrap();
+    assert!(!closures.is_empty(), "{:?}", det.last_reports());
+    for c in &closures {
+        let expect = poses[c.matched as usize].inverse().compose(&truth);
+        let d = expect.inverse().compose(&c.matched_from_query);
+        assert!(d.translation().norm() < 0.02, "closure {c:?} off by {d:?}");
+    }
+}
+
+#[test]
+fn a_revisit_missed_once_is_found_by_a_later_keyframe() {
+    let (mut det, poses) = detector_with_room(config());
+    // the first keyframe back in the room sees a person-sized blob and little else: rejected
+    let mut rng = slam_testkit::rng(43);
+    let truth = Se2::new(0.6, -0.2, 0.3);
+    let mut blob = World::new();
+    blob.add_box(1.0, -0.4, 1.4, 0.0);
+    let scan = common::noisy(&blob.scan(&truth, 181, std::f64::consts::PI, 30.0), 0.01, &mut rng);
+    let estimate = Se2::new(0.0, 2.6, 0.08).compose(&truth);
+    det.add_keyframe(100, Timestamp::from_nanos(100_000_000_000), &scan, &estimate).unwrap();
+    assert!(det.detect(100, &relative_to_room()).unwrap().is_empty());
+    assert!(det.last_reports().iter().any(|r| r.matched < 20), "the room was tried");
+    // the next keyframe, still as uncertain relative to the room, closes it
+    let truth = Se2::new(1.0, -0.1, 0.25);
+    detour_query(&mut det, 101, truth, 44);
+    let closures = det.detect(101, &relative_to_room()).unwrap();
+    assert!(closures.iter().any(|c| c.matched < 20), "{:?}", det.last_reports());
+    for c in &closures {
+        let expect = poses[c.matched as usize].inverse().compose(&truth);
+        assert!(expect.inverse().compose(&c.matched_from_query).translation().norm() < 0.02);
+    }
+}
+
+#[test]
+fn redundant_candidates_are_skipped_and_informative_ones_verified() {
+    // the room's second half is tied to the query by earlier closures (σ 1 cm), its first
+    // half is not (σ 0.3 m): only the first half is worth a verification
+    let tied = PerCandidate(vec![(0..10, 0.3, 0.02), (10..u64::MAX, 0.01, 0.003)]);
+    let truth = Se2::new(1.3, -0.2, 0.3);
+    let query = |cfg: LoopClosureConfig| {
+        let (mut det, _) = detector_with_room(cfg);
+        let mut rng = slam_testkit::rng(45);
+        let scan = common::noisy(
+            &common::room().scan(&truth, 181, std::f64::consts::PI, 30.0),
+            0.01,
+            &mut rng,
+        );
+        det.add_keyframe(100, Timestamp::from_nanos(100_000_000_000), &scan, &truth).unwrap();
+        let closures = det.detect(100, &tied).unwrap();
+        let verified: Vec<u64> = det.last_reports().iter().map(|r| r.matched).collect();
+        (closures.iter().map(|c| c.matched).collect::<Vec<_>>(), verified, det.skipped_redundant())
+    };
+    let (closures, verified, skipped) = query(config());
+    assert!(skipped > 0);
+    assert!(verified.iter().all(|m| *m < 10), "a tied place was verified: {verified:?}");
+    assert!(closures.iter().any(|m| *m < 10), "{closures:?} {verified:?}");
+    // without the test the nearest (tied) place is verified first, and closed again
+    let (closures, verified, skipped) =
+        query(LoopClosureConfig { min_information_gain_nats: 0.0, ..config() });
+    assert_eq!(skipped, 0);
+    assert!(verified[0] >= 10 && closures.contains(&verified[0]), "{verified:?} {closures:?}");
 }

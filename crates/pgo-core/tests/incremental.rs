@@ -133,6 +133,16 @@ fn arrival3(n: usize, loops: usize, seed: u64) -> Arrival {
 
 /// `−H⁻¹g` of the whole graph at `theta`, over `keys` (stacked), dense.
 fn gauss_newton_step(graph: &FactorGraph, theta: &Values, keys: &[KeyId]) -> DVector<f64> {
+    let (h, g) = dense_system(graph, theta, keys);
+    -h.cholesky().unwrap().solve(&g)
+}
+
+/// The Gauss–Newton `H` and `g` of the whole graph at `theta`, over `keys` (stacked), dense.
+fn dense_system(
+    graph: &FactorGraph,
+    theta: &Values,
+    keys: &[KeyId],
+) -> (DMatrix<f64>, DVector<f64>) {
     let mut offsets = std::collections::BTreeMap::new();
     let mut n = 0;
     for k in keys {
@@ -162,7 +172,7 @@ fn gauss_newton_step(graph: &FactorGraph, theta: &Values, keys: &[KeyId]) -> DVe
             }
         }
     }
-    -h.cholesky().unwrap().solve(&g)
+    (h, g)
 }
 
 trait AddAssign {
@@ -320,6 +330,99 @@ proptest! {
     ) {
         check_converged(arrival2(n, loops, seed, robust));
     }
+}
+
+/// `joint_marginal` is the dense `H⁻¹` at the linearisation point, block for block, at every
+/// update (2-D with robust loops, 3-D), for pairs of old and new variables and a triple.
+#[test]
+fn joint_marginals_are_blocks_of_the_dense_inverse_at_every_update() {
+    for (arrival, d) in [(arrival2(40, 25, 31, true), 3), (arrival3(25, 8, 4), 6)] {
+        let mut r = rng(77);
+        let mut updates = 0;
+        replay(arrival, IncrementalOptions::default(), |graph, inc| {
+            let keys: Vec<KeyId> = inc.keys().to_vec();
+            let (h, _) = dense_system(graph, inc.linearization_point(), &keys);
+            let sigma = h.cholesky().unwrap().inverse();
+            let n = keys.len();
+            let pick: Vec<usize> = match n {
+                1 => vec![0],
+                2 => vec![1, 0],
+                _ => vec![n - 1, r.random_range(0..n - 1), r.random_range(0..n)],
+            };
+            let query: Vec<KeyId> = pick.iter().map(|i| keys[*i]).collect();
+            let joint = inc.joint_marginal(&query).unwrap();
+            assert_eq!(joint.shape(), (d * pick.len(), d * pick.len()));
+            for (a, ia) in pick.iter().enumerate() {
+                for (b, ib) in pick.iter().enumerate() {
+                    for s in 0..d {
+                        for t in 0..d {
+                            let want = sigma[(ia * d + s, ib * d + t)];
+                            let got = joint[(a * d + s, b * d + t)];
+                            assert!(
+                                (got - want).abs() <= 1e-9 * (1.0 + want.abs()),
+                                "update {updates}, blocks {ia},{ib} ({s},{t}): {got} against {want}"
+                            );
+                        }
+                    }
+                }
+            }
+            updates += 1;
+        });
+    }
+}
+
+/// After convergence the incremental marginals are the batch ones (`marginal_covariances` at
+/// the optimum); a fixed key has zero blocks; an unknown key is an error naming it.
+#[test]
+fn converged_joint_marginals_equal_the_batch_marginals() {
+    let arrival = arrival2(60, 40, 41, false);
+    let (graph, mut inc, guesses) = replay(arrival, IncrementalOptions::default(), |_, _| {});
+    inc.converge(&graph, &guesses, 1e-12, 50).unwrap();
+    let estimate = inc.estimate();
+    let marginals =
+        pgo_core::marginal_covariances(&graph, &estimate, &std::collections::BTreeSet::new(), None)
+            .unwrap();
+    let (a, b): (KeyId, KeyId) = (x2(3).into(), x2(57).into());
+    let joint = inc.joint_marginal(&[a, b]).unwrap();
+    for (i, ka) in [a, b].iter().enumerate() {
+        for (j, kb) in [a, b].iter().enumerate() {
+            let want = marginals.joint(*ka, *kb).unwrap_or_else(|| {
+                // outside the batch factor's pattern: the dense inverse
+                let keys: Vec<KeyId> = estimate.keys().collect();
+                let (h, _) = dense_system(&graph, &estimate, &keys);
+                let s = h.cholesky().unwrap().inverse();
+                let (p, q) = (
+                    keys.iter().position(|k| k == ka).unwrap(),
+                    keys.iter().position(|k| k == kb).unwrap(),
+                );
+                s.view((3 * p, 3 * q), (3, 3)).into_owned()
+            });
+            let got = joint.view((3 * i, 3 * j), (3, 3));
+            let err = (got - &want).amax();
+            assert!(err <= 1e-9 * (1.0 + want.amax()), "block {i},{j} off by {err}");
+        }
+    }
+    let unknown: KeyId = x2(999).into();
+    let e = inc.joint_marginal(&[a, unknown]).unwrap_err();
+    assert!(e.to_string().contains(&unknown.to_string()), "{e}");
+
+    let mut graph = FactorGraph::new();
+    let mut inc =
+        IncrementalOptimizer::new(IncrementalOptions::default()).with_fixed([x2(0).into()]);
+    let arrival = arrival2(10, 4, 3, false);
+    for (i, step) in arrival.steps.into_iter().enumerate() {
+        for (j, f) in step.into_iter().enumerate() {
+            if i > 0 || j > 0 {
+                graph.add_boxed(f);
+            }
+        }
+        if !graph.is_empty() {
+            inc.update(&graph, &arrival.guesses).unwrap();
+        }
+    }
+    let joint = inc.joint_marginal(&[x2(0).into(), x2(5).into()]).unwrap();
+    assert_eq!(joint.view((0, 0), (3, 6)).amax(), 0.0);
+    assert!(joint[(3, 3)] > 0.0);
 }
 
 #[test]

@@ -133,7 +133,10 @@ fn main() -> Result<()> {
                     ]),
                 )
             });
-            let found = detector.detect(id, cov.as_ref())?;
+            let found = match &cov {
+                Some(c) => detector.detect(id, c)?,
+                None => detector.detect(id, &())?,
+            };
             if !found.is_empty() {
                 travelled_m = 0.0;
             }

@@ -142,6 +142,15 @@ impl GraphOptimizer for Backend {
     fn is_incremental(&self) -> bool {
         matches!(self, Backend::Incremental(_))
     }
+    fn joint_marginal(
+        &self,
+        keys: &[slam_core::KeyId],
+    ) -> Result<Option<slam_core::nalgebra::DMatrix<f64>>, Self::Error> {
+        match self {
+            Backend::Batch(o) => o.joint_marginal(keys),
+            Backend::Incremental(o) => GraphOptimizer::joint_marginal(o.as_ref(), keys),
+        }
+    }
 }
 
 /// pgo-core's SE(2) factors behind slam-pipeline's factor trait.
@@ -306,12 +315,12 @@ pub(crate) fn run(args: &RunArgs) -> Result<Value> {
     };
     let pipeline = Pipeline::new(config.pipeline.clone(), stages)?;
     let started = Instant::now();
-    let (output, truth, name) = match source {
+    let ((output, stages), truth, name) = match source {
         Source::Sim { name, sim } => {
             let bar = progress_bar(Some(sim.config().duration_s));
             let truth = std::cell::RefCell::new(Vec::with_capacity(sim.n_sweeps()));
             let mut t0 = None;
-            let out = pipeline.run(simulated_events(&sim, &truth), |t| {
+            let out = pipeline.run_with_stages(simulated_events(&sim, &truth), |t| {
                 let t0 = *t0.get_or_insert(t);
                 bar.set_position((t.seconds_since(t0) * 10.0) as u64);
             });
@@ -324,7 +333,7 @@ pub(crate) fn run(args: &RunArgs) -> Result<Value> {
                 .with_context(|| format!("opening {}", path.display()))?;
             let bar = progress_bar(None);
             let mut t0 = None;
-            let out = pipeline.run(events, |t| {
+            let out = pipeline.run_with_stages(events, |t| {
                 let t0 = *t0.get_or_insert(t);
                 bar.set_message(format!("{:.0} s of data", t.seconds_since(t0)));
                 bar.tick();
@@ -342,7 +351,7 @@ pub(crate) fn run(args: &RunArgs) -> Result<Value> {
             let truth = slam_datasets::read_tum(&path.join("groundtruth.tum"))?;
             let bar = progress_bar(None);
             let mut t0 = None;
-            let out = pipeline.run(events, |t| {
+            let out = pipeline.run_with_stages(events, |t| {
                 let t0 = *t0.get_or_insert(t);
                 bar.set_message(format!("{:.0} s of data", t.seconds_since(t0)));
                 bar.tick();
@@ -384,6 +393,12 @@ pub(crate) fn run(args: &RunArgs) -> Result<Value> {
             "p50": s.scan_time_quantile_ms(0.5),
             "p99": s.scan_time_quantile_ms(0.99),
             "max": s.scan_time_quantile_ms(1.0),
+        },
+        "loop_search": {
+            "verified": stages.loop_closer.verified(),
+            "skipped_near_closures": stages.loop_closer.skipped_near_closures(),
+            "skipped_redundant": stages.loop_closer.skipped_redundant(),
+            "uncertainty_queries": stages.loop_closer.uncertainty_queries(),
         },
         "fallbacks": s.fallbacks,
         "odometry_guesses": s.odometry_guesses,

@@ -21,7 +21,7 @@ pub use sensor::{
 };
 pub use stages::{
     GraphOptimizer, LaserOdometry, LoopCloser, LoopClosure, MotionModel, MultiTargetFilter,
-    OdometryUpdate, Preintegrator, ScanRegistration,
+    OdometryUpdate, Preintegrator, RelativeUncertainty, ScanRegistration,
 };
 pub use time::{TimeDelta, Timestamp};
 pub use trajectory::{StampedPose, Trajectory};

@@ -8,7 +8,7 @@
 
 use nalgebra::DMatrix;
 
-use crate::graph::{FactorGraph, Values};
+use crate::graph::{FactorGraph, KeyId, Values};
 use crate::lie::{NavState, Se3};
 use crate::sensor::{ImuBias, ImuSample};
 use crate::time::Timestamp;
@@ -166,6 +166,14 @@ pub trait GraphOptimizer {
     fn is_incremental(&self) -> bool {
         false
     }
+    /// The joint marginal covariance of `keys` (blocks in that order, each in its variable's
+    /// tangent space; a fixed variable's rows and columns zero) at the current solution, when
+    /// the optimiser has it cheaply (an incremental optimiser reads it from its factor);
+    /// `Ok(None)` (the default) when it does not. An unknown key is an error.
+    fn joint_marginal(&self, keys: &[KeyId]) -> Result<Option<DMatrix<f64>>, Self::Error> {
+        let _ = keys;
+        Ok(None)
+    }
 }
 
 /// What a laser-odometry front end made of one scan.
@@ -224,6 +232,55 @@ pub struct LoopClosure<P> {
     pub score: f64,
 }
 
+/// How uncertain a loop closer's query is, in two senses (covariances in the pose type's
+/// tangent space, right perturbation).
+///
+/// * **Relative to a candidate**: of the relative pose `X_candidate⁻¹ · X_query`, which a
+///   back end reads from its joint marginals: small for a place the graph already ties to the
+///   query through earlier closures, large for one last seen before a long detour, however
+///   recently the query closed a loop elsewhere. It bounds the search for that candidate and
+///   tells whether a closure to it would add information the graph lacks.
+/// * **Of the query**: the drift accumulated since the query's last closure with any place,
+///   which says how far from its estimate the query may be relative to whatever map it was
+///   last tied to, and so which keyframes are near enough to be candidates.
+///
+/// A `DMatrix` is the same covariance in both senses and for every candidate (the drift since
+/// the last closure, when that is all there is); `()` knows nothing.
+pub trait RelativeUncertainty {
+    /// The covariance of the query's pose relative to `candidate`'s; `None` when unknown
+    /// (the loop closer then searches its default window).
+    fn relative_covariance(&self, query: u64, candidate: u64) -> Option<DMatrix<f64>>;
+    /// The drift covariance of the query since its last loop closure; `None` when unknown.
+    fn query_covariance(&self, query: u64) -> Option<DMatrix<f64>>;
+}
+
+impl RelativeUncertainty for () {
+    fn relative_covariance(&self, _query: u64, _candidate: u64) -> Option<DMatrix<f64>> {
+        None
+    }
+    fn query_covariance(&self, _query: u64) -> Option<DMatrix<f64>> {
+        None
+    }
+}
+
+impl RelativeUncertainty for DMatrix<f64> {
+    fn relative_covariance(&self, _query: u64, _candidate: u64) -> Option<DMatrix<f64>> {
+        Some(self.clone())
+    }
+    fn query_covariance(&self, _query: u64) -> Option<DMatrix<f64>> {
+        Some(self.clone())
+    }
+}
+
+impl<T: RelativeUncertainty + ?Sized> RelativeUncertainty for &T {
+    fn relative_covariance(&self, query: u64, candidate: u64) -> Option<DMatrix<f64>> {
+        (**self).relative_covariance(query, candidate)
+    }
+    fn query_covariance(&self, query: u64) -> Option<DMatrix<f64>> {
+        (**self).query_covariance(query)
+    }
+}
+
 /// Loop-closure detection and verification over keyframes.
 pub trait LoopCloser {
     /// Why a keyframe could not be added or searched.
@@ -242,12 +299,13 @@ pub trait LoopCloser {
     ) -> Result<(), Self::Error>;
     /// Replaces the pose estimates of keyframes (after an optimisation).
     fn update_poses(&mut self, poses: &[(u64, Self::Pose)]);
-    /// Searches for closures of keyframe `query` against older keyframes. `uncertainty` is the
-    /// covariance of the query's pose relative to the rest of the map (in the pose's tangent
-    /// space), which bounds the search; `None` lets the implementation use its default window.
+    /// Searches for closures of keyframe `query` against older keyframes. `uncertainty` gives
+    /// the covariance of the query's pose relative to each candidate, which bounds the search
+    /// for it (and may tell that a closure to it would add little the graph lacks); where it
+    /// gives none the implementation uses its default window.
     fn detect(
         &mut self,
         query: u64,
-        uncertainty: Option<&DMatrix<f64>>,
+        uncertainty: &dyn RelativeUncertainty,
     ) -> Result<Vec<LoopClosure<Self::Pose>>, Self::Error>;
 }

@@ -129,6 +129,19 @@ impl KeyframeGraph {
     pub fn last(&self) -> Option<&Keyframe> {
         self.keyframes.last()
     }
+    /// Bytes held: the keyframes with their points (`f32`, as reserved), the edges and the
+    /// loop index (a B-tree entry counted as its key and value plus two words).
+    pub fn heap_bytes(&self) -> usize {
+        use std::mem::size_of;
+        self.keyframes.capacity() * size_of::<Keyframe>()
+            + self
+                .keyframes
+                .iter()
+                .map(|k| k.points.capacity() * size_of::<[f32; 2]>())
+                .sum::<usize>()
+            + self.edges.capacity() * size_of::<GraphEdge>()
+            + self.loop_pairs.len() * (size_of::<((u64, u64), usize)>() + 2 * size_of::<usize>())
+    }
     /// Adds the next keyframe at `world_from_sensor` and returns its id.
     pub fn add_keyframe(
         &mut self,

@@ -8,6 +8,7 @@ pub mod merge;
 pub mod motion;
 pub mod occupancy;
 pub mod pipeline;
+mod uncertainty;
 
 pub use config::{GraphConfig, LoopKernel, MotionConfig, PipelineConfig, Switches, Variant};
 pub use error::PipelineError;

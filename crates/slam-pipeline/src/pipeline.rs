@@ -16,6 +16,7 @@ use crate::error::PipelineError;
 use crate::graph::{KeyframeGraph, PoseGraphFactors};
 use crate::motion::{OdometryTrack, sensor_motion};
 use crate::occupancy::OccupancyMap;
+use crate::uncertainty::{GraphUncertainty, PendingStep};
 
 /// The stages a pipeline is built from. IMU pre-integration (a
 /// [`Preintegrator`](slam_core::Preintegrator) producing IMU factors between keyframes) and the
@@ -177,6 +178,9 @@ pub struct Pipeline<O, L, G, F> {
     values: Values,
     /// Edges of the keyframe graph already in `factor_graph`.
     edges_in_factor_graph: usize,
+    /// The odometry step to the latest keyframe (for its uncertainty relative to older ones
+    /// before the optimiser has it).
+    last_step: Option<PendingStep>,
 }
 
 fn stage_err(
@@ -266,6 +270,7 @@ where
             factor_graph: FactorGraph::new(),
             values: Values::new(),
             edges_in_factor_graph: 0,
+            last_step: None,
         })
     }
 
@@ -281,15 +286,52 @@ where
     pub fn stages(&self) -> &Stages<O, L, G, F> {
         &self.stages
     }
+    /// Bytes the pipeline itself holds (not its stages'): the keyframe graph
+    /// ([`KeyframeGraph::heap_bytes`]), the per-scan poses and times, and the factor graph and
+    /// values the optimiser is given (each factor and variable counted by its own size, plus
+    /// a noise model of `d × d` information and square root per factor). Linear in keyframes,
+    /// scans and edges: no keyframe's points are copied per closure or per optimisation.
+    pub fn heap_bytes(&self) -> usize {
+        use std::mem::size_of;
+        let factors: usize = self
+            .factor_graph
+            .factors()
+            .iter()
+            .map(|f| {
+                let d = f.residual_dim();
+                size_of::<Box<dyn slam_core::Factor>>()
+                    + std::mem::size_of_val(f.as_ref())
+                    + 2 * d * d * size_of::<f64>()
+            })
+            .sum();
+        let values = self.values.len() * (size_of::<Se2>() + 4 * size_of::<usize>());
+        self.graph.heap_bytes()
+            + self.scans.capacity() * size_of::<ScanPose>()
+            + self.summary.scan_times_ms.capacity() * size_of::<f32>()
+            + factors
+            + values
+    }
 
     /// Runs a whole stream (for example a [`merge_streams`](crate::merge_streams) result)
     /// and returns the output; `on_event` is called after each event with the event's time
     /// (for a progress bar).
     pub fn run<E>(
+        self,
+        events: impl IntoIterator<Item = Result<SensorEvent, E>>,
+        on_event: impl FnMut(Timestamp),
+    ) -> Result<PipelineOutput, PipelineError>
+    where
+        E: std::error::Error + Send + Sync + 'static,
+    {
+        self.run_with_stages(events, on_event).map(|(output, _)| output)
+    }
+
+    /// [`Pipeline::run`], also handing back the stages (for their own statistics).
+    pub fn run_with_stages<E>(
         mut self,
         events: impl IntoIterator<Item = Result<SensorEvent, E>>,
         mut on_event: impl FnMut(Timestamp),
-    ) -> Result<PipelineOutput, PipelineError>
+    ) -> Result<Finished<O, L, G, F>, PipelineError>
     where
         E: std::error::Error + Send + Sync + 'static,
     {
@@ -300,7 +342,7 @@ where
             self.push(event)?;
             on_event(t);
         }
-        self.finish()
+        self.finish_with_stages()
     }
 
     /// Consumes one event. Events must come in non-decreasing time order.
@@ -476,7 +518,8 @@ where
                         None => (fallback, 1.0),
                     };
                     self.graph.add_odometry_edge(last.id, measured, &info, scale)?;
-                    self.propagate_drift(&measured, &(info * scale));
+                    let covariance = self.propagate_drift(&measured, &(info * scale));
+                    self.last_step = Some(PendingStep { from: last.id, measured, covariance });
                     let world = last.world_from_sensor.compose(&measured);
                     self.graph.add_keyframe(stamp, world, points32)
                 }
@@ -523,7 +566,8 @@ where
         ))
     }
 
-    fn propagate_drift(&mut self, measured: &Se2, information: &DMatrix<f64>) {
+    /// Carries the drift covariance through an odometry step; returns the step's covariance.
+    fn propagate_drift(&mut self, measured: &Se2, information: &DMatrix<f64>) -> Matrix3<f64> {
         let ad = measured.inverse().adjoint();
         let cov = information
             .clone()
@@ -532,6 +576,7 @@ where
             .map(|c| Matrix3::from_iterator(c.iter().copied()))
             .unwrap_or_else(Matrix3::zeros);
         self.drift_covariance = ad * self.drift_covariance * ad.transpose() + cov;
+        cov
     }
 
     /// Searches closures of keyframe `id`, adds the usable ones and optimises if any was
@@ -547,11 +592,20 @@ where
             .loop_closer
             .add_keyframe(id, stamp, points, &world)
             .map_err(|e| stage_err("loop closer", stamp)(Box::new(e)))?;
-        let uncertainty = DMatrix::from_iterator(3, 3, self.drift_covariance.iter().copied());
+        let drift = DMatrix::from_iterator(3, 3, self.drift_covariance.iter().copied());
+        // the step to `id` is in the optimiser only once it was updated after it
+        let step = self.last_step.filter(|s| s.from + 1 == id);
+        let uncertainty = GraphUncertainty {
+            optimizer: &self.stages.optimizer,
+            keyframes: self.graph.keyframes(),
+            query: id,
+            step,
+            fallback: &drift,
+        };
         let closures = self
             .stages
             .loop_closer
-            .detect(id, Some(&uncertainty))
+            .detect(id, &uncertainty)
             .map_err(|e| stage_err("loop closer", stamp)(Box::new(e)))?;
         let mut added = false;
         for c in closures {

@@ -432,6 +432,118 @@ impl IncrementalOptimizer {
         }
     }
 
+    /// The joint marginal covariance of `keys` (in that order, blocks in tangent order; a
+    /// fixed key's rows and columns are zero) of the linear model at the linearisation point:
+    /// blocks of `H⁻¹ = L⁻ᵀ L⁻¹`, as GTSAM's `ISAM2::marginalCovariance` reads them from the
+    /// Bayes tree.
+    ///
+    /// `Σ_ab = (L⁻¹ E_a)ᵀ (L⁻¹ E_b)` with `E_a` the identity columns of variable `a`, and
+    /// `L⁻¹ E_a` is zero outside `a`'s ancestors in the elimination tree (the forward solve
+    /// from `a` reaches only the rows of the columns it passes, which are ancestors), so each
+    /// key costs one forward solve along its path to the root, `Σ_path nnz(L_u) · d`, not the
+    /// graph's size: the newest variables, which the last update placed near the root, cost
+    /// almost nothing.
+    ///
+    /// Errors: [`PgoError::Input`] naming a key that is not a variable of the optimiser.
+    pub fn joint_marginal(&self, keys: &[KeyId]) -> Result<nalgebra::DMatrix<f64>, PgoError> {
+        let mut paths = Vec::with_capacity(keys.len());
+        let mut dims = Vec::with_capacity(keys.len());
+        for key in keys {
+            match self.index.get(key) {
+                Some(&v) => {
+                    paths.push(Some(self.inverse_columns(v)));
+                    dims.push(self.dims[v]);
+                }
+                None if self.fixed.contains(key) && self.theta.contains(*key) => {
+                    paths.push(None);
+                    dims.push(self.theta.dim(*key)?);
+                }
+                None => {
+                    return Err(PgoError::Input(format!(
+                        "marginal covariance requested for {key}, which is not a variable of \
+                         the incremental optimiser"
+                    )));
+                }
+            }
+        }
+        let total: usize = dims.iter().sum();
+        let mut out = nalgebra::DMatrix::zeros(total, total);
+        let starts: Vec<usize> = dims
+            .iter()
+            .scan(0, |s, d| {
+                let o = *s;
+                *s += d;
+                Some(o)
+            })
+            .collect();
+        for (i, pi) in paths.iter().enumerate() {
+            let Some(pi) = pi else { continue };
+            for (j, pj) in paths.iter().enumerate().skip(i) {
+                let Some(pj) = pj else { continue };
+                let (di, dj) = (dims[i], dims[j]);
+                // Σ_ij = Σ_u Z_i[u]ᵀ Z_j[u] over the common ancestors u
+                for (u, zi) in pi {
+                    let Some(zj) = pj.get(u) else { continue };
+                    let du = self.dims[*u];
+                    for a in 0..di {
+                        for b in 0..dj {
+                            let s: f64 = (0..du).map(|t| zi[t + a * du] * zj[t + b * du]).sum();
+                            out[(starts[i] + a, starts[j] + b)] += s;
+                        }
+                    }
+                }
+                if i != j {
+                    for a in 0..di {
+                        for b in 0..dj {
+                            out[(starts[j] + b, starts[i] + a)] =
+                                out[(starts[i] + a, starts[j] + b)];
+                        }
+                    }
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// `Z = L⁻¹ E_v` by blocks: for each ancestor `u` of `v` (and `v`), `Z_u` (`d_u × d_v`,
+    /// column-major).
+    fn inverse_columns(&self, v: usize) -> HashMap<usize, Vec<f64>> {
+        let dv = self.dims[v];
+        let mut z: HashMap<usize, Vec<f64>> = HashMap::new();
+        let mut identity = vec![0.0; dv * dv];
+        for k in 0..dv {
+            identity[k + k * dv] = 1.0;
+        }
+        z.insert(v, identity);
+        let mut cur = Some(v);
+        while let Some(u) = cur {
+            let col = &self.columns[u];
+            let du = self.dims[u];
+            let mut zu = z.remove(&u).unwrap_or_else(|| vec![0.0; du * dv]);
+            for k in 0..dv {
+                forward(&col.data[..du * du], du, &mut zu[k * du..(k + 1) * du]);
+            }
+            for (r, &o) in col.rows.iter().zip(&col.offsets) {
+                let dr = self.dims[*r];
+                let b = &col.data[o..o + dr * du];
+                let zr = z.entry(*r).or_insert_with(|| vec![0.0; dr * dv]);
+                for k in 0..dv {
+                    for t in 0..du {
+                        let x = zu[t + k * du];
+                        if x != 0.0 {
+                            for s in 0..dr {
+                                zr[s + k * dr] -= b[s + t * dr] * x;
+                            }
+                        }
+                    }
+                }
+            }
+            z.insert(u, zu);
+            cur = col.parent;
+        }
+        z
+    }
+
     /// Takes in the factors of `graph` beyond those of the previous update (the graph must
     /// extend it) and the initial guesses of their new variables from `values`, relinearises
     /// the variables that moved more than the threshold, and updates the factorisation and
@@ -934,6 +1046,10 @@ impl GraphOptimizer for IncrementalOptimizer {
     /// `MaxIterations` otherwise.
     fn is_incremental(&self) -> bool {
         true
+    }
+    /// [`IncrementalOptimizer::joint_marginal`]: blocks of `H⁻¹` at the linearisation point.
+    fn joint_marginal(&self, keys: &[KeyId]) -> Result<Option<nalgebra::DMatrix<f64>>, PgoError> {
+        IncrementalOptimizer::joint_marginal(self, keys).map(Some)
     }
     fn optimize(
         &mut self,

@@ -110,9 +110,9 @@ impl LoopCloser for FakeLoopCloser {
     fn detect(
         &mut self,
         query: u64,
-        uncertainty: Option<&DMatrix<f64>>,
+        uncertainty: &dyn slam_core::RelativeUncertainty,
     ) -> Result<Vec<LoopClosure<Se2>>, StubError> {
-        self.uncertainties.push(uncertainty.cloned());
+        self.uncertainties.push(uncertainty.query_covariance(query));
         Ok(self
             .closures
             .get(&query)
