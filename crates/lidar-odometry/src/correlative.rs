@@ -1,7 +1,7 @@
 //! Correlative scan matching (Olson 2009, "Real-time correlative scan matching", ICRA) with
-//! the two-level branch and bound of its §IV-B: an exhaustive search over a window of poses of
-//! the mean likelihood of the scan's points in a likelihood grid, bounded by a max-pooled
-//! grid.
+//! the multi-level branch and bound of its §IV-B (and of Hess et al. 2016, Cartographer): an
+//! exhaustive search over a window of poses of the mean likelihood of the scan's points in a
+//! likelihood grid, bounded by max-pooled grids.
 //!
 //! **Likelihood grid**: each cell holds `L(c) = max_j exp(−‖c − m_j‖² / 2σ²)` over the submap
 //! points `m_j` (cell centres; points farther than 3σ contribute 0). **Score** of a pose `T`:
@@ -9,9 +9,13 @@
 //! translations `t̂ + (i, j)·res` (`|i|, |j| ≤ ⌈w/res⌉`). **Bound**: translations are grouped in
 //! blocks of `F×F` cells; with the max-pooled grid `L_F(c) = max_{0≤a,b<F} L(c + (a, b))`,
 //! `s_F = (1/N) Σᵢ L_F(cell(T pᵢ) + block origin)` bounds the score of every translation in the
-//! block from above. Blocks are visited in decreasing `s_F` (ties by index, so the result is
-//! reproducible) and the search stops when `s_F` cannot beat the best fine score: the result is
-//! the exhaustive search's maximum.
+//! block from above. The blocks form a quadtree per heading, from `4F` (the roots) through `2F`
+//! to `F` (`F` the window's `coarse_factor`), whose leaves are the translations. Nodes are
+//! expanded best first over all headings (a max-heap on the bound; ties by level, heading and
+//! block, so the result is reproducible) and the search stops when the best bound left cannot
+//! beat the best fine score: the result is the exhaustive search's maximum, at a fraction of
+//! its bound evaluations (a node's children are bounded only when its own bound is still in
+//! the running).
 
 use nalgebra::{Point2, Vector2};
 use slam_core::{Se2, So2};
@@ -24,9 +28,10 @@ pub struct LikelihoodGrid {
     width: usize,
     height: usize,
     cells: Vec<f32>,
-    /// The max-pooled grid of the last block size asked for (computed once per grid, so that
-    /// a grid searched by many scans pools once).
-    pooled: std::sync::OnceLock<(usize, Vec<f32>)>,
+    /// The max-pooled grids `L_F, L_2F, …` of the first search (its block size and as many
+    /// levels as its window needed), computed once per grid, so that a grid searched by many
+    /// scans pools once.
+    pooled: std::sync::OnceLock<(usize, Vec<Vec<f32>>)>,
 }
 
 impl LikelihoodGrid {
@@ -102,28 +107,97 @@ impl LikelihoodGrid {
         let mut next = vec![0.0f32; w * h];
         let mut k = 1;
         while k < f {
-            for y in 0..h {
-                let row = y * w;
-                for x in 0..w {
-                    let b = if x + k < w { cur[row + x + k] } else { 0.0 };
-                    next[row + x] = cur[row + x].max(b);
-                }
-            }
+            pool_x(&cur, &mut next, w, k);
             std::mem::swap(&mut cur, &mut next);
             k *= 2;
         }
         let mut k = 1;
         while k < f {
-            for y in 0..h {
-                for x in 0..w {
-                    let b = if y + k < h { cur[(y + k) * w + x] } else { 0.0 };
-                    next[y * w + x] = cur[y * w + x].max(b);
-                }
-            }
+            pool_y(&cur, &mut next, w, h, k);
             std::mem::swap(&mut cur, &mut next);
             k *= 2;
         }
         cur
+    }
+
+    /// `L_{2F}` from `L_F`: the max over the four `F`-blocks of each `2F`-block.
+    fn pooled_twice(&self, lf: &[f32], f: usize) -> Vec<f32> {
+        let (w, h) = (self.width, self.height);
+        let mut tmp = vec![0.0f32; w * h];
+        let mut out = vec![0.0f32; w * h];
+        pool_x(lf, &mut tmp, w, f);
+        pool_y(&tmp, &mut out, w, h, f);
+        out
+    }
+
+    /// `[L_F, L_2F, …]`, `levels` of them (`F` a power of two).
+    fn pyramid(&self, f: usize, levels: usize) -> Vec<Vec<f32>> {
+        let mut out = vec![self.max_pooled(f)];
+        let mut side = f;
+        while out.len() < levels {
+            let next = self.pooled_twice(&out[out.len() - 1], side);
+            out.push(next);
+            side *= 2;
+        }
+        out
+    }
+}
+
+/// `dst[y][x] = max(src[y][x], src[y][x + k])` (cells outside the grid are 0, and every
+/// likelihood is at least 0), row by row over slices so that it vectorises.
+fn pool_x(src: &[f32], dst: &mut [f32], w: usize, k: usize) {
+    for (s, d) in src.chunks_exact(w).zip(dst.chunks_exact_mut(w)) {
+        let split = w.saturating_sub(k);
+        for ((o, a), b) in d[..split].iter_mut().zip(&s[..split]).zip(&s[k..]) {
+            *o = a.max(*b);
+        }
+        d[split..].copy_from_slice(&s[split..]);
+    }
+}
+
+/// `dst[y][x] = max(src[y][x], src[y + k][x])` (0 outside the grid).
+fn pool_y(src: &[f32], dst: &mut [f32], w: usize, h: usize, k: usize) {
+    for y in 0..h {
+        let d = &mut dst[y * w..(y + 1) * w];
+        let a = &src[y * w..(y + 1) * w];
+        if y + k < h {
+            let b = &src[(y + k) * w..(y + k + 1) * w];
+            for ((o, a), b) in d.iter_mut().zip(a).zip(b) {
+                *o = a.max(*b);
+            }
+        } else {
+            d.copy_from_slice(a);
+        }
+    }
+}
+
+/// Levels of the branch and bound's quadtree above the translations: blocks of `F`, `2F`, `4F`.
+const MAX_LEVELS: usize = 3;
+
+/// A node of the branch and bound: `(bound, level, heading, block x, block y)`, ordered for a
+/// max-heap by bound, then (for reproducible ties) finer level, lower heading, lower block.
+#[derive(Clone, Copy, Debug)]
+struct Node(f64, usize, usize, i64, i64);
+
+impl PartialEq for Node {
+    fn eq(&self, other: &Self) -> bool {
+        self.cmp(other) == std::cmp::Ordering::Equal
+    }
+}
+impl Eq for Node {}
+impl PartialOrd for Node {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for Node {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.0
+            .total_cmp(&other.0)
+            .then(other.1.cmp(&self.1))
+            .then(other.2.cmp(&self.2))
+            .then(other.3.cmp(&self.3))
+            .then(other.4.cmp(&self.4))
     }
 }
 
@@ -181,14 +255,24 @@ pub fn correlative_match_with_runner_up(
     let w = (window.linear_m / res).ceil() as i64;
     let k_max = (window.angular_rad / window.angular_step_rad).floor() as i64;
     let owned;
-    let pooled: &[f32] = match grid.pooled.get_or_init(|| (f as usize, grid.max_pooled(f as usize)))
-    {
-        (pf, p) if *pf == f as usize => p,
-        _ => {
-            owned = grid.max_pooled(f as usize);
-            &owned
-        }
-    };
+    let f_pow = (f as usize).next_power_of_two();
+    // levels F, 2F, 4F at most, as many as the window has blocks to group: another level
+    // while the roots would be more than 4 per side (a small window, as the odometry's
+    // heading search, keeps one level and pools once)
+    let side = (2 * w + 1) as usize;
+    let mut levels = 1;
+    while levels < MAX_LEVELS && side.div_ceil(f_pow << (levels - 1)) > 4 {
+        levels += 1;
+    }
+    let pyramid: &[Vec<f32>] =
+        match grid.pooled.get_or_init(|| (f_pow, grid.pyramid(f_pow, levels))) {
+            (pf, p) if *pf == f_pow && p.len() >= levels => &p[..levels],
+            _ => {
+                owned = grid.pyramid(f_pow, levels);
+                &owned
+            }
+        };
+    let f = f_pow as i64;
     let n = points.len() as f64;
     let t0 = prior.translation();
     // integer cells of the rotated scan, per heading
@@ -209,48 +293,67 @@ pub fn correlative_match_with_runner_up(
             (theta, cells)
         })
         .collect();
-    // coarse blocks: (bound, heading index, block origin offsets)
-    let mut blocks: Vec<(f64, usize, i64, i64)> = Vec::new();
-    for (hi, (_, cells)) in headings.iter().enumerate() {
-        let mut dy = -w;
-        while dy <= w {
-            let mut dx = -w;
-            while dx <= w {
-                let s: f64 = cells
-                    .iter()
-                    .map(|&(x, y)| f64::from(grid.cell(pooled, x + dx, y + dy)))
-                    .sum::<f64>()
-                    / n;
-                blocks.push((s, hi, dx, dy));
-                dx += f;
+    // the bound of a block of side `f << level` at offset (bx, by), heading hi
+    let bound = |level: usize, hi: usize, bx: i64, by: i64| -> f64 {
+        let cells_l = &pyramid[level];
+        headings[hi]
+            .1
+            .iter()
+            .map(|&(x, y)| f64::from(grid.cell(cells_l, x + bx, y + by)))
+            .sum::<f64>()
+            / n
+    };
+    // the roots: blocks of the top level's side over the window, every heading
+    let mut roots: Vec<Node> = Vec::new();
+    let top_level = levels - 1;
+    let top = f << top_level;
+    for hi in 0..headings.len() {
+        let mut by = -w;
+        while by <= w {
+            let mut bx = -w;
+            while bx <= w {
+                roots.push(Node(bound(top_level, hi, bx, by), top_level, hi, bx, by));
+                bx += top;
             }
-            dy += f;
+            by += top;
         }
     }
-    blocks.sort_by(|a, b| {
-        b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)).then(a.3.cmp(&b.3))
-    });
-    // the branch and bound over the blocks, skipping the offsets `skip` refuses
+    // the branch and bound, skipping the offsets `skip` refuses
     let search = |skip: &dyn Fn(i64, i64) -> bool| {
         let mut best: Option<(f64, usize, i64, i64)> = None;
-        for &(bound, hi, bx, by) in &blocks {
-            if best.is_some_and(|b| bound <= b.0) {
+        let mut heap: std::collections::BinaryHeap<Node> = roots.iter().copied().collect();
+        while let Some(Node(b, level, hi, bx, by)) = heap.pop() {
+            if best.is_some_and(|best| b <= best.0) {
                 break;
             }
-            let cells = &headings[hi].1;
-            for dy in by..(by + f).min(w + 1) {
-                for dx in bx..(bx + f).min(w + 1) {
-                    if skip(dx, dy) {
-                        continue;
+            if level == 0 {
+                let cells = &headings[hi].1;
+                for dy in by..(by + f).min(w + 1) {
+                    for dx in bx..(bx + f).min(w + 1) {
+                        if skip(dx, dy) {
+                            continue;
+                        }
+                        let s: f64 = cells
+                            .iter()
+                            .map(|&(x, y)| f64::from(grid.cell(&grid.cells, x + dx, y + dy)))
+                            .sum::<f64>()
+                            / n;
+                        if best.is_none_or(|b| s > b.0) {
+                            best = Some((s, hi, dx, dy));
+                        }
                     }
-                    let s: f64 = cells
-                        .iter()
-                        .map(|&(x, y)| f64::from(grid.cell(&grid.cells, x + dx, y + dy)))
-                        .sum::<f64>()
-                        / n;
-                    if best.is_none_or(|b| s > b.0) {
-                        best = Some((s, hi, dx, dy));
-                    }
+                }
+                continue;
+            }
+            let half = f << (level - 1);
+            for (ox, oy) in [(0, 0), (half, 0), (0, half), (half, half)] {
+                let (cx, cy) = (bx + ox, by + oy);
+                if cx > w || cy > w {
+                    continue;
+                }
+                let cb = bound(level - 1, hi, cx, cy);
+                if best.is_none_or(|best| cb > best.0) {
+                    heap.push(Node(cb, level - 1, hi, cx, cy));
                 }
             }
         }
@@ -289,6 +392,82 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    /// The exhaustive search: every heading and translation of the window.
+    fn brute_force(
+        grid: &LikelihoodGrid,
+        points: &[Point2<f64>],
+        prior: &Se2,
+        window: &SearchWindow,
+        skip_within: Option<(Vector2<f64>, f64)>,
+    ) -> Option<f64> {
+        let res = grid.resolution_m;
+        let w = (window.linear_m / res).ceil() as i64;
+        let k_max = (window.angular_rad / window.angular_step_rad).floor() as i64;
+        let mut best: Option<f64> = None;
+        for k in -k_max..=k_max {
+            let r = So2::from_angle(prior.angle_rad() + k as f64 * window.angular_step_rad);
+            for dy in -w..=w {
+                for dx in -w..=w {
+                    // as the search's runner-up excludes them, in cells
+                    if let Some((c, sep)) = skip_within {
+                        let centre = (c - prior.translation()) / res;
+                        let sep2 = (sep / res) * (sep / res);
+                        if (dx as f64 - centre.x).powi(2) + (dy as f64 - centre.y).powi(2) <= sep2 {
+                            continue;
+                        }
+                    }
+                    let s = points
+                        .iter()
+                        .map(|p| {
+                            let q = r.act(&p.coords) + prior.translation();
+                            let ix = ((q.x - grid.origin.x) / res).floor() as i64 + dx;
+                            let iy = ((q.y - grid.origin.y) / res).floor() as i64 + dy;
+                            f64::from(grid.cell(&grid.cells, ix, iy))
+                        })
+                        .sum::<f64>()
+                        / points.len() as f64;
+                    best = Some(best.map_or(s, |b: f64| b.max(s)));
+                }
+            }
+        }
+        best
+    }
+
+    /// The branch and bound's best and runner-up scores are the exhaustive search's, on
+    /// random clutter, windows and coarse factors (a seeded sweep of 60 cases).
+    #[test]
+    fn the_branch_and_bound_finds_the_exhaustive_maximum() {
+        use rand::Rng;
+        use slam_core::LieGroup;
+        let mut r = slam_testkit::rng(5);
+        for case in 0..60 {
+            let map: Vec<_> = (0..r.random_range(20..200))
+                .map(|_| Point2::new(r.random_range(-6.0..6.0), r.random_range(-6.0..6.0)))
+                .collect();
+            let window = SearchWindow {
+                linear_m: r.random_range(0.2..2.5),
+                angular_rad: r.random_range(0.0..0.3),
+                angular_step_rad: 0.05,
+                coarse_factor: [1, 2, 3, 4, 8][case % 5],
+            };
+            let g = LikelihoodGrid::new(&map, 0.1, 0.1, window.linear_m);
+            let truth = Se2::new(r.random_range(-0.5..0.5), r.random_range(-0.5..0.5), 0.1);
+            let scan: Vec<_> = map
+                .iter()
+                .take(r.random_range(5..60))
+                .map(|p| truth.inverse().transform_point(p))
+                .collect();
+            let prior = Se2::new(r.random_range(-0.5..0.5), r.random_range(-0.5..0.5), 0.0);
+            let (best, second) =
+                correlative_match_with_runner_up(&g, &scan, &prior, &window, Some(0.5)).unwrap();
+            let want = brute_force(&g, &scan, &prior, &window, None).unwrap();
+            assert_eq!(best.score, want, "case {case}: {best:?} against {want}");
+            let want2 =
+                brute_force(&g, &scan, &prior, &window, Some((*best.pose.translation(), 0.5)));
+            assert_eq!(second.map(|m| m.score), want2, "case {case}");
         }
     }
 
