@@ -71,7 +71,10 @@ impl AdaptiveThreshold {
 /// the local map (the union of the last `local_map_keyframes` keyframes, in the odometry's world
 /// frame, voxel-downsampled, as a [`LineMap`]) with correspondences within `3σ`, and becomes a
 /// keyframe when it is `keyframe_distance_m`, `keyframe_angle_rad` or `keyframe_interval_s`
-/// from the last one. A registration that fails or keeps too few inliers is tried once more
+/// from the last one. The map is built in the world frame of its last rebuild (at each new
+/// keyframe); a [`LaserOdometry::correct`] moves the world frame, and with it the keyframes,
+/// and is applied to the map as a frame change (`world_from_map`), not by rebuilding it: a
+/// back end that corrects after every keyframe costs no second rebuild. A registration that fails or keeps too few inliers is tried once more
 /// with the widest threshold (`3 max_sigma_m`), then falls back to the prediction; a degenerate one is kept (its degenerate directions keep the prediction) and
 /// reported through `fallback_reason`.
 #[derive(Debug)]
@@ -79,9 +82,12 @@ pub struct LidarOdometry {
     config: OdometryConfig,
     icp: PointToLineIcp,
     keyframes: VecDeque<Keyframe>,
+    /// In the frame `map` (the world frame of the last rebuild).
     map: Option<LineMap>,
-    /// The local map's likelihood grid for the heading search (when it is on).
+    /// The local map's likelihood grid for the heading search (when it is on), frame `map`.
     grid: Option<LikelihoodGrid>,
+    /// The corrections since the last rebuild.
+    world_from_map: Se2,
     threshold: AdaptiveThreshold,
     last: Option<(Timestamp, Se2)>,
     prev: Option<(Timestamp, Se2)>,
@@ -101,6 +107,7 @@ impl LidarOdometry {
             keyframes: VecDeque::new(),
             map: None,
             grid: None,
+            world_from_map: Se2::identity(),
             threshold,
             last: None,
             prev: None,
@@ -124,8 +131,9 @@ impl LidarOdometry {
         self.keyframes.iter()
     }
     /// The local map's points with a normal (world frame).
-    pub fn local_map(&self) -> &[Point2<f64>] {
-        self.map.as_ref().map_or(&[], |m| m.points())
+    pub fn local_map(&self) -> Vec<Point2<f64>> {
+        let points = self.map.as_ref().map_or(&[][..], |m| m.points());
+        points.iter().map(|p| self.world_from_map.transform_point(p)).collect()
     }
     /// The full ICP outcome of the last registration (degenerate directions, eigenvalue
     /// ratio), if the last scan was registered.
@@ -152,6 +160,7 @@ impl LidarOdometry {
             pts.extend(kf.points.iter().map(|p| kf.world_from_sensor.transform_point(p)));
         }
         let pts = voxel_downsample(&pts, self.config.map_voxel_m);
+        self.world_from_map = Se2::identity();
         let c = &self.config;
         self.grid = (c.heading_search_rad > 0.0).then(|| {
             LikelihoodGrid::new(
@@ -203,6 +212,12 @@ impl LidarOdometry {
             .map(|found| Se2::from_parts(*found.pose.rotation(), *prediction.translation()))
     }
 
+    /// The corrections applied since the map was last built: the map's points are
+    /// `world_from_map⁻¹` of where they are in the world.
+    pub fn world_from_map(&self) -> Se2 {
+        self.world_from_map
+    }
+
     /// The constant-velocity prediction of `previous_sensor_from_sensor` at `stamp`.
     fn constant_velocity(&self, stamp: Timestamp) -> Se2 {
         let (Some((t1, p1)), Some((t0, p0))) = (self.last, self.prev) else {
@@ -215,6 +230,13 @@ impl LidarOdometry {
         }
         Se2::exp(&(p0.inverse().compose(&p1).log() * (dt / dt_prev)))
     }
+}
+
+/// The same pose rebuilt from `(x, y, θ)`, its rotation exactly unit-norm again (compositions
+/// do not renormalise it).
+fn renormalised(p: &Se2) -> Se2 {
+    let v = p.to_xytheta();
+    Se2::new(v.x, v.y, v.z)
 }
 
 impl LaserOdometry for LidarOdometry {
@@ -252,6 +274,12 @@ impl LaserOdometry for LidarOdometry {
             });
         };
         let delta = motion_guess.copied().unwrap_or_else(|| self.constant_velocity(stamp));
+        // registration in the map's frame, the result brought back to the world
+        let world_from_map = self.world_from_map;
+        let moved = world_from_map != Se2::identity();
+        let to_world = |p: &Se2| if moved { renormalised(&world_from_map.compose(p)) } else { *p };
+        let last_pose =
+            if moved { world_from_map.inverse().compose(&last_pose) } else { last_pose };
         let prediction = last_pose.compose(&delta);
         let searched = self.search_heading(&scan, &prediction);
         let sigma = self.threshold.sigma_m();
@@ -298,7 +326,7 @@ impl LaserOdometry for LidarOdometry {
                         out.registration.inliers, out.source_used, self.config.min_inlier_ratio
                     );
                     self.last_outcome = None;
-                    (prediction, None, Some(reason))
+                    (to_world(&prediction), None, Some(reason))
                 } else {
                     let reason = (!out.degenerate_directions.is_empty()).then(|| {
                         let dirs: Vec<String> = out
@@ -321,14 +349,21 @@ impl LaserOdometry for LidarOdometry {
                         let dev = prediction.inverse().compose(&pose);
                         self.threshold.add(model_error_m(&dev, self.config.model_range_m));
                     }
+                    let mut out = out;
+                    out.registration.target_from_source = to_world(&pose);
                     let reg = out.registration.clone();
+                    let pose = reg.target_from_source;
                     self.last_outcome = Some(out);
                     (pose, Some(reg), reason)
                 }
             }
             Err(e) => {
                 self.last_outcome = None;
-                (prediction, None, Some(format!("registration failed: {e}; kept the prediction")))
+                (
+                    to_world(&prediction),
+                    None,
+                    Some(format!("registration failed: {e}; kept the prediction")),
+                )
             }
         };
         let keyframe = self.is_keyframe(stamp, &pose);
@@ -347,9 +382,6 @@ impl LaserOdometry for LidarOdometry {
         }
         self.last = self.last.map(|(t, p)| (t, c.compose(&p)));
         self.prev = self.prev.map(|(t, p)| (t, c.compose(&p)));
-        // the points were finite when they were added, so the rebuild cannot fail
-        if self.rebuild_map().is_err() {
-            self.map = None;
-        }
+        self.world_from_map = renormalised(&c.compose(&self.world_from_map));
     }
 }

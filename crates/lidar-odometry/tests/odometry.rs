@@ -146,8 +146,8 @@ fn correct_moves_the_pose_and_the_local_map() {
     odo.correct(&c);
     let after = odo.pose().unwrap();
     assert!((c.compose(&before).to_xytheta() - after.to_xytheta()).norm() < 1e-12);
-    // the map is rebuilt from the moved keyframes (re-downsampled on the new grid): each of its
-    // points is one of the old ones, moved
+    // the map moves with the keyframes (a frame change): each of its points is one of the
+    // old ones, moved
     let moved: Vec<_> = keyframe_points.iter().map(|p| c.transform_point(p)).collect();
     assert!(odo.local_map().len() > map_before.len() / 2);
     for p in odo.local_map() {
@@ -274,4 +274,44 @@ fn an_icp_table_changes_only_its_keys_over_the_contexts_defaults() {
     assert_eq!(e, d);
     let err = toml::from_str::<LidarConfig>("[odometry.icp]\nnormal_neighbors = 6\n").unwrap_err();
     assert!(err.to_string().contains("normal_neighbors"), "{err}");
+}
+
+/// A correction is a change of the world frame: after `correct(c)` midway, every later pose
+/// is `c` times the uncorrected run's, to rounding until the next keyframe rebuilds the map
+/// (its voxel grid is aligned with the new world frame, so it keeps other points), and to the
+/// registration's accuracy after.
+#[test]
+fn a_correction_changes_the_frame_and_nothing_else() {
+    let world = common::hall();
+    let truth = common::loop_path(0.1);
+    let mut rng = slam_testkit::rng(8);
+    let scans: Vec<Vec<Point2<f64>>> = truth
+        .iter()
+        .take(60)
+        .map(|p| common::noisy(&world.scan(p, 361, TAU, 30.0), 0.01, &mut rng))
+        .collect();
+    let c = Se2::new(1.0, -2.0, 0.3);
+    let mut plain = LidarOdometry::new(OdometryConfig::default()).unwrap();
+    let mut corrected = LidarOdometry::new(OdometryConfig::default()).unwrap();
+    let (mut exact, mut rebuilt, mut at, mut last_keyframe) = (0, false, None, false);
+    for (i, scan) in scans.iter().enumerate() {
+        // corrected right after a keyframe, so that some scans follow before the next
+        if at.is_none() && i >= 17 && last_keyframe {
+            corrected.correct(&c);
+            at = Some(i);
+        }
+        let a = plain.process(stamp(i), scan, None).unwrap();
+        let b = corrected.process(stamp(i), scan, None).unwrap();
+        last_keyframe = a.keyframe;
+        let expect =
+            if at.is_some() { c.compose(&a.world_from_sensor) } else { a.world_from_sensor };
+        let d = expect.inverse().compose(&b.world_from_sensor);
+        let tol = if rebuilt { 5e-3 } else { 1e-9 };
+        assert!(d.translation().norm() < tol && d.angle_rad().abs() < tol, "scan {i}: {d:?}");
+        if at.is_some() && !rebuilt {
+            exact += 1;
+        }
+        rebuilt |= at.is_some() && b.keyframe;
+    }
+    assert!(exact >= 2 && rebuilt, "{exact} scans before the rebuild");
 }
