@@ -716,7 +716,7 @@ impl IncrementalOptimizer {
         if !affected.is_empty() {
             self.reeliminate(&affected, &in_a, &last_group)?;
         }
-        report.solved_variables = self.back_substitute(&in_a);
+        report.solved_variables = self.back_substitute(&affected);
         report.model_cost = report.linearization_cost
             - 0.5
                 * self.columns.iter().map(|c| c.y.iter().map(|x| x * x).sum::<f64>()).sum::<f64>();
@@ -957,18 +957,24 @@ impl IncrementalOptimizer {
     }
 
     /// `Δ` from the root down; returns how many columns were solved.
-    fn back_substitute(&mut self, in_a: &[bool]) -> usize {
+    ///
+    /// A column is solved again when it is in `A` or a variable of its rows moved; those are
+    /// found from the rows' users (`row_users`), not by scanning every column, and solved in
+    /// decreasing position (a row is an ancestor, so it comes first): the same columns in the
+    /// same order as a scan of the whole order, at the cost of the columns touched.
+    fn back_substitute(&mut self, affected: &[usize]) -> usize {
         let n = self.keys.len();
-        let mut moved = vec![false; n];
+        let mut queued = vec![false; n];
+        let mut heap: BinaryHeap<(u64, usize)> = BinaryHeap::with_capacity(affected.len());
+        for &v in affected {
+            queued[v] = true;
+            heap.push((self.columns[v].pos, v));
+        }
         let mut solved = 0;
         let thr = self.options.wildfire_threshold;
         let mut x = Vec::new();
-        for idx in (0..self.order.len()).rev() {
-            let v = self.order[idx];
+        while let Some((_, v)) = heap.pop() {
             let col = &self.columns[v];
-            if !in_a[v] && !col.rows.iter().any(|r| moved[*r]) {
-                continue;
-            }
             solved += 1;
             let d = self.dims[v];
             x.clear();
@@ -995,7 +1001,12 @@ impl IncrementalOptimizer {
             let change =
                 x.iter().zip(&self.delta[v]).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
             if change > thr || (thr == 0.0 && change != 0.0) {
-                moved[v] = true;
+                for &c in &self.row_users[v] {
+                    if !queued[c] {
+                        queued[c] = true;
+                        heap.push((self.columns[c].pos, c));
+                    }
+                }
             }
             if change != 0.0 {
                 self.dirty[v] = true;
