@@ -404,12 +404,16 @@ pub struct LoopClosureConfig {
     /// A candidate whose closure's expected information gain `½ ln det(I + Σ Ω)` (nats; `Σ`
     /// the query's covariance relative to it, `Ω` a closure's information from
     /// `expected_closure_sigmas`) is below this is redundant and not verified (see
-    /// [`LoopDetector`](crate::LoopDetector)). 0 verifies every candidate. Default 0.6
-    /// (Intel's relations error 0.0134 m with 0 and 0.3, 0.0135 with 0.6, 0.0137 with 1, the
-    /// closures 959, 959, 540, 251; ACES 0.0329, 0.0329, 0.0332, 0.0370 m; on `sim:office:600`
-    /// 0.6 verifies a third of the candidates 0 does, 1 a seventh; the uncertainty relative
-    /// to a candidate comes from the back end's marginals, see `slam-pipeline`).
+    /// [`LoopDetector`](crate::LoopDetector)). 0 verifies every candidate. Default 0.3 (with
+    /// two closures per query it skips next to nothing on Intel, ACES or `sim:office:600`;
+    /// 0.6 skips most of `sim:office:600`'s places and leaves Intel at 0.0137 m, 1.0 at
+    /// 0.0138 m and ACES at 0.0347: the crate README's table).
     pub min_information_gain_nats: f64,
+    /// A query verifies its candidates in turn (nearest first) until this many closures are
+    /// accepted (see [`LoopDetector`](crate::LoopDetector)); 0 verifies them all. Default 2
+    /// (`sim:office:600` verifies 3713 candidates instead of 4750; Intel 0.0134 m, ACES
+    /// 0.0327; with 1, 2034 candidates, but ACES at `min_score` 0.6 ends 0.0356 m).
+    pub max_closures_per_query: usize,
     /// Standard deviations `(x m, y m, θ rad)` of a verified closure, for the information
     /// gain. Default `[0.05, 0.05, 0.02]` (the pipeline's floor on a closure's covariance).
     pub expected_closure_sigmas: [f64; 3],
@@ -420,11 +424,11 @@ pub struct LoopClosureConfig {
     /// Default 0.1.
     pub likelihood_sigma_m: f64,
     /// Half-width of the correlative search window in x and y around the prior (m), without
-    /// an uncertainty or with a small one. Default 2 (the uncertainty the pipeline gives is the
-    /// drift since the last closure, with any place, and understates the drift relative to a
-    /// place last seen minutes ago: with 1 m, ACES missed a corridor revisit at a loop score
-    /// threshold of 0.65 and ended 0.0549 m, with 2 m 0.0355 m; 0.7, 0.72, 0.75 give 0.0348,
-    /// 0.0350, 0.0346 m with 2 m; Intel 0.0133 m either way).
+    /// an uncertainty or with a small one. Default 2 (set when the window followed the drift
+    /// since the last closure with any place, which understates the drift relative to a place
+    /// last seen minutes ago: with 1 m ACES missed a corridor revisit and ended 0.0549 m,
+    /// with 2 m 0.0355 m; with the covariance relative to each candidate, 1 m still left ACES
+    /// at 0.060 m, so the floor stays; Intel is 0.0133–0.0136 m either way).
     pub search_linear_m: f64,
     /// The window's half-width grows with the uncertainty (`k σ`) up to this (m). Default 4.
     pub max_search_linear_m: f64,
@@ -489,7 +493,8 @@ impl Default for LoopClosureConfig {
             max_candidates: 3,
             submap_keyframes: 5,
             recent_closure_keyframes: 3,
-            min_information_gain_nats: 0.6,
+            min_information_gain_nats: 0.3,
+            max_closures_per_query: 2,
             expected_closure_sigmas: [0.05, 0.05, 0.02],
             grid_resolution_m: 0.1,
             likelihood_sigma_m: 0.1,

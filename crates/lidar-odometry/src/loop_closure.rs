@@ -58,7 +58,10 @@ pub struct CandidateReport {
 /// closure of standard deviations `expected_closure_sigmas`, the expected gain is
 /// `½ ln det(I + Σ Ω)` (the mutual information between the closure and the relative pose,
 /// for Gaussians), and a candidate below `min_information_gain_nats` is redundant: the graph
-/// already ties that place to the query as well as a closure would. A place last seen before
+/// already ties that place to the query as well as a closure would. The candidates are
+/// verified in turn until `max_closures_per_query` are accepted: a closure ties the query to
+/// its neighbourhood, so the other candidates' gains, computed before it, are stale; the next
+/// keyframe asks again with the marginals that include it. A place last seen before
 /// a long detour keeps a large `Σ` however recently the query closed a loop elsewhere, and a
 /// revisit missed once (an occluded scan) stays informative, so a later keyframe finds it.
 ///
@@ -432,6 +435,9 @@ impl LoopCloser for LoopDetector {
         }
         let mut closures = Vec::new();
         for (ci, sigma_xy, sigma_th) in anchors {
+            if cfg.max_closures_per_query > 0 && closures.len() >= cfg.max_closures_per_query {
+                break;
+            }
             let (report, closure) = self.verify(qi, ci, last_eligible, sigma_xy, sigma_th);
             self.last_reports.push(report);
             self.verified += 1;

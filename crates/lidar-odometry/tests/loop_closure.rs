@@ -416,3 +416,28 @@ fn redundant_candidates_are_skipped_and_informative_ones_verified() {
     assert_eq!(skipped, 0);
     assert!(verified[0] >= 10 && closures.contains(&verified[0]), "{verified:?} {closures:?}");
 }
+
+#[test]
+fn a_query_stops_verifying_at_max_closures_per_query() {
+    let truth = Se2::new(0.6, -0.2, 0.3);
+    let query = |cfg: LoopClosureConfig| {
+        let (mut det, _) = detector_with_room(cfg);
+        let mut rng = slam_testkit::rng(47);
+        let scan = common::noisy(
+            &common::room().scan(&truth, 181, std::f64::consts::PI, 30.0),
+            0.01,
+            &mut rng,
+        );
+        det.add_keyframe(100, Timestamp::from_nanos(100_000_000_000), &scan, &truth).unwrap();
+        let closures = det.detect(100, &()).unwrap().len();
+        (closures, det.last_reports().len())
+    };
+    // every candidate verified: the room's places all close
+    let (all, verified_all) = query(LoopClosureConfig { max_closures_per_query: 0, ..config() });
+    assert!(all >= 2 && verified_all >= all, "{all} closures of {verified_all}");
+    // one closure, and nothing verified after it; two by default
+    let (one, verified_one) = query(LoopClosureConfig { max_closures_per_query: 1, ..config() });
+    assert_eq!((one, verified_one), (1, 1));
+    let (two, _) = query(config());
+    assert_eq!(two, 2.min(all));
+}
