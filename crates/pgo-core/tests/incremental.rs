@@ -223,6 +223,24 @@ fn replay(
     (graph, inc, arrival.guesses)
 }
 
+/// Replays `arrival` without its prior (factor 0), pose 0 fixed instead: the gauge.
+fn replay_with_pose_0_fixed(arrival: Arrival) -> (FactorGraph, IncrementalOptimizer) {
+    let mut graph = FactorGraph::new();
+    let mut inc =
+        IncrementalOptimizer::new(IncrementalOptions::default()).with_fixed([x2(0).into()]);
+    for (i, step) in arrival.steps.into_iter().enumerate() {
+        for (j, f) in step.into_iter().enumerate() {
+            if i > 0 || j > 0 {
+                graph.add_boxed(f);
+            }
+        }
+        if !graph.is_empty() {
+            inc.update(&graph, &arrival.guesses).unwrap();
+        }
+    }
+    (graph, inc)
+}
+
 /// Each update's `Δ` is the dense Gauss–Newton step at its linearisation point: the
 /// re-elimination of the affected variables alone gives the same factor as a full one.
 fn check_steps(arrival: Arrival, options: IncrementalOptions) {
@@ -406,20 +424,7 @@ fn converged_joint_marginals_equal_the_batch_marginals() {
     let e = inc.joint_marginal(&[a, unknown]).unwrap_err();
     assert!(e.to_string().contains(&unknown.to_string()), "{e}");
 
-    let mut graph = FactorGraph::new();
-    let mut inc =
-        IncrementalOptimizer::new(IncrementalOptions::default()).with_fixed([x2(0).into()]);
-    let arrival = arrival2(10, 4, 3, false);
-    for (i, step) in arrival.steps.into_iter().enumerate() {
-        for (j, f) in step.into_iter().enumerate() {
-            if i > 0 || j > 0 {
-                graph.add_boxed(f);
-            }
-        }
-        if !graph.is_empty() {
-            inc.update(&graph, &arrival.guesses).unwrap();
-        }
-    }
+    let (_, inc) = replay_with_pose_0_fixed(arrival2(10, 4, 3, false));
     let joint = inc.joint_marginal(&[x2(0).into(), x2(5).into()]).unwrap();
     assert_eq!(joint.view((0, 0), (3, 6)).amax(), 0.0);
     assert!(joint[(3, 3)] > 0.0);
@@ -450,20 +455,9 @@ fn a_wildfire_threshold_skips_columns_and_stays_close() {
 #[test]
 fn fixed_variables_hold_and_the_rest_converges_to_batch() {
     let arrival = arrival2(30, 20, 11, false);
-    let mut graph = FactorGraph::new();
-    let mut inc =
-        IncrementalOptimizer::new(IncrementalOptions::default()).with_fixed([x2(0).into()]);
-    // without the prior: the fixed pose is the gauge
-    for (i, step) in arrival.steps.into_iter().enumerate() {
-        for (j, f) in step.into_iter().enumerate() {
-            if i > 0 || j > 0 {
-                graph.add_boxed(f);
-            }
-        }
-        if !graph.is_empty() {
-            inc.update(&graph, &arrival.guesses).unwrap();
-        }
-    }
+    let guesses = arrival.guesses.clone();
+    let (graph, mut inc) = replay_with_pose_0_fixed(arrival);
+    let arrival = Arrival { steps: Vec::new(), guesses };
     inc.converge(&graph, &arrival.guesses, 1e-12, 50).unwrap();
     let mut values = arrival.guesses.clone();
     Optimizer::new(OptimizerOptions {
