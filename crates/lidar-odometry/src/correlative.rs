@@ -247,6 +247,47 @@ pub fn correlative_match_with_runner_up(
     window: &SearchWindow,
     separation_m: Option<f64>,
 ) -> Option<(CorrelativeMatch, Option<CorrelativeMatch>)> {
+    let rival = separation_m.map(|separation_m| Rival::Best { separation_m });
+    branch_and_bound(grid, points, prior, window, rival)
+}
+
+/// [`correlative_match`], then the ambiguity test as a decision: when the best scores at
+/// least `min_score`, a *rival* is a pose of the window more than `separation_m` from the
+/// best's translation that scores above `max_ratio` times the best's score. The same branch
+/// and bound looks for one with every bound at or below that threshold pruned, and stops at
+/// the first it finds, so the rival it returns need not be the runner-up (the best such
+/// pose): the decision "some pose beyond `separation_m` scores above `max_ratio · s`" is the
+/// one [`correlative_match_with_runner_up`]'s runner-up gives, at a fraction of its cost, and
+/// a best below `min_score` costs no second search at all.
+pub fn correlative_match_unambiguous(
+    grid: &LikelihoodGrid,
+    points: &[Point2<f64>],
+    prior: &Se2,
+    window: &SearchWindow,
+    min_score: f64,
+    separation_m: f64,
+    max_ratio: f64,
+) -> Option<(CorrelativeMatch, Option<CorrelativeMatch>)> {
+    let rival = Rival::Above { min_score, separation_m, max_ratio };
+    branch_and_bound(grid, points, prior, window, Some(rival))
+}
+
+/// The second search of [`branch_and_bound`].
+#[derive(Clone, Copy)]
+enum Rival {
+    /// The best pose beyond `separation_m`.
+    Best { separation_m: f64 },
+    /// Any pose beyond `separation_m` above `max_ratio` times the best's score.
+    Above { min_score: f64, separation_m: f64, max_ratio: f64 },
+}
+
+fn branch_and_bound(
+    grid: &LikelihoodGrid,
+    points: &[Point2<f64>],
+    prior: &Se2,
+    window: &SearchWindow,
+    rival: Option<Rival>,
+) -> Option<(CorrelativeMatch, Option<CorrelativeMatch>)> {
     if points.is_empty() {
         return None;
     }
@@ -318,12 +359,22 @@ pub fn correlative_match_with_runner_up(
             by += top;
         }
     }
-    // the branch and bound, skipping the offsets `skip` refuses
-    let search = |skip: &dyn Fn(i64, i64) -> bool| {
+    let to_match = |(score, hi, dx, dy): (f64, usize, i64, i64)| CorrelativeMatch {
+        pose: Se2::from_parts(
+            So2::from_angle(headings[hi].0),
+            t0 + Vector2::new(dx as f64 * res, dy as f64 * res),
+        ),
+        score,
+    };
+    // the branch and bound, skipping the offsets `skip` refuses, over the scores above
+    // `floor` (every bound at or below it pruned); with `first`, the first leaf above it ends
+    // the search
+    let search = |skip: &dyn Fn(i64, i64) -> bool, floor: f64, first: bool| {
         let mut best: Option<(f64, usize, i64, i64)> = None;
-        let mut heap: std::collections::BinaryHeap<Node> = roots.iter().copied().collect();
+        let mut heap: std::collections::BinaryHeap<Node> =
+            roots.iter().copied().filter(|r| r.0 > floor).collect();
         while let Some(Node(b, level, hi, bx, by)) = heap.pop() {
-            if best.is_some_and(|best| b <= best.0) {
+            if b <= floor || best.is_some_and(|best| b <= best.0) {
                 break;
             }
             if level == 0 {
@@ -338,8 +389,11 @@ pub fn correlative_match_with_runner_up(
                             .map(|&(x, y)| f64::from(grid.cell(&grid.cells, x + dx, y + dy)))
                             .sum::<f64>()
                             / n;
-                        if best.is_none_or(|b| s > b.0) {
+                        if s > floor && best.is_none_or(|b| s > b.0) {
                             best = Some((s, hi, dx, dy));
+                            if first {
+                                return best.map(to_match);
+                            }
                         }
                     }
                 }
@@ -352,25 +406,30 @@ pub fn correlative_match_with_runner_up(
                     continue;
                 }
                 let cb = bound(level - 1, hi, cx, cy);
-                if best.is_none_or(|best| cb > best.0) {
+                if cb > floor && best.is_none_or(|best| cb > best.0) {
                     heap.push(Node(cb, level - 1, hi, cx, cy));
                 }
             }
         }
-        best.map(|(score, hi, dx, dy)| CorrelativeMatch {
-            pose: Se2::from_parts(
-                So2::from_angle(headings[hi].0),
-                t0 + Vector2::new(dx as f64 * res, dy as f64 * res),
-            ),
-            score,
-        })
+        best.map(to_match)
     };
-    let best = search(&|_, _| false)?;
-    let runner_up = separation_m.and_then(|sep| {
+    let best = search(&|_, _| false, f64::NEG_INFINITY, false)?;
+    let beyond = |sep: f64| {
         let centre = (best.pose.translation() - t0) / res;
         let sep2 = (sep / res) * (sep / res);
-        search(&|dx, dy| (dx as f64 - centre.x).powi(2) + (dy as f64 - centre.y).powi(2) <= sep2)
-    });
+        move |dx: i64, dy: i64| {
+            (dx as f64 - centre.x).powi(2) + (dy as f64 - centre.y).powi(2) <= sep2
+        }
+    };
+    let runner_up = match rival {
+        None => None,
+        Some(Rival::Best { separation_m }) => {
+            search(&beyond(separation_m), f64::NEG_INFINITY, false)
+        }
+        Some(Rival::Above { min_score, separation_m, max_ratio }) => (best.score >= min_score)
+            .then(|| search(&beyond(separation_m), max_ratio * best.score, true))
+            .flatten(),
+    };
     Some((best, runner_up))
 }
 
@@ -469,6 +528,65 @@ mod tests {
                 brute_force(&g, &scan, &prior, &window, Some((*best.pose.translation(), 0.5)));
             assert_eq!(second.map(|m| m.score), want2, "case {case}");
         }
+    }
+
+    /// The decision of [`correlative_match_unambiguous`] is the runner-up's: a rival exactly
+    /// when the runner-up scores above the ratio times the best, the rival then beyond the
+    /// separation and above that threshold; the best is the same; a best below `min_score`
+    /// gets no rival (a seeded sweep of 80 cases and ratios from 0.3 to 1).
+    #[test]
+    fn the_ambiguity_decision_is_the_runner_ups() {
+        use rand::Rng;
+        use slam_core::LieGroup;
+        let mut r = slam_testkit::rng(9);
+        let (mut ambiguous, mut clear) = (0, 0);
+        for case in 0..80 {
+            let map: Vec<_> = (0..r.random_range(20..200))
+                .map(|_| Point2::new(r.random_range(-6.0..6.0), r.random_range(-6.0..6.0)))
+                .collect();
+            let window = SearchWindow {
+                linear_m: r.random_range(0.6..2.5),
+                angular_rad: r.random_range(0.0..0.3),
+                angular_step_rad: 0.05,
+                coarse_factor: [1, 2, 4, 8][case % 4],
+            };
+            let g = LikelihoodGrid::new(&map, 0.1, 0.1, window.linear_m);
+            let truth = Se2::new(r.random_range(-0.5..0.5), r.random_range(-0.5..0.5), 0.1);
+            let scan: Vec<_> = map
+                .iter()
+                .take(r.random_range(5..60))
+                .map(|p| truth.inverse().transform_point(p))
+                .collect();
+            let prior = Se2::new(r.random_range(-0.5..0.5), r.random_range(-0.5..0.5), 0.0);
+            let ratio = r.random_range(0.3..1.0);
+            let (best, second) =
+                correlative_match_with_runner_up(&g, &scan, &prior, &window, Some(0.5)).unwrap();
+            let (found, rival) =
+                correlative_match_unambiguous(&g, &scan, &prior, &window, 0.0, 0.5, ratio).unwrap();
+            assert_eq!(found, best, "case {case}");
+            let want = second.is_some_and(|s| s.score > ratio * best.score);
+            assert_eq!(rival.is_some(), want, "case {case}: {second:?} {rival:?} {ratio}");
+            if let Some(rival) = rival {
+                ambiguous += 1;
+                assert!(rival.score > ratio * best.score, "case {case}");
+                let d = (rival.pose.translation() - best.pose.translation()).norm();
+                assert!(d > 0.5 - 1e-9, "case {case}: {d}");
+            } else {
+                clear += 1;
+            }
+            let (_, none) = correlative_match_unambiguous(
+                &g,
+                &scan,
+                &prior,
+                &window,
+                best.score + 0.01,
+                0.5,
+                ratio,
+            )
+            .unwrap();
+            assert!(none.is_none(), "case {case}");
+        }
+        assert!(ambiguous > 10 && clear > 10, "{ambiguous} ambiguous, {clear} clear");
     }
 
     #[test]

@@ -13,7 +13,7 @@ pub mod raycast;
 pub use config::{IcpConfig, LidarConfig, LineAnchor, LoopClosureConfig, OdometryConfig};
 pub use correlative::{
     CorrelativeMatch, LikelihoodGrid, SearchWindow, correlative_match,
-    correlative_match_with_runner_up,
+    correlative_match_unambiguous, correlative_match_with_runner_up,
 };
 pub use error::LidarError;
 pub use grid::voxel_downsample;

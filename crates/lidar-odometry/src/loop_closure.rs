@@ -6,7 +6,9 @@ use slam_core::stages::LoopClosure;
 use slam_core::{LieGroup, LoopCloser, RelativeUncertainty, Se2, Timestamp};
 
 use crate::config::LoopClosureConfig;
-use crate::correlative::{LikelihoodGrid, SearchWindow, correlative_match_with_runner_up};
+use crate::correlative::{
+    LikelihoodGrid, SearchWindow, correlative_match, correlative_match_unambiguous,
+};
 use crate::error::{LidarError, check_finite};
 use crate::grid::voxel_downsample;
 use crate::icp::{LineMap, PointToLineIcp};
@@ -31,8 +33,9 @@ pub struct CandidateReport {
     pub matched: u64,
     /// The correlative score (mean likelihood, `[0, 1]`), if the search ran.
     pub score: Option<f64>,
-    /// The runner-up's score (the best pose more than `ambiguity_separation_m` from the
-    /// match), if the ambiguity test ran.
+    /// The score of a rival (a pose more than `ambiguity_separation_m` from the match scoring
+    /// above `max_runner_up_ratio` times it; the first the search found, not necessarily the
+    /// runner-up), if there was one.
     pub runner_up_score: Option<f64>,
     /// The refinement's inlier ratio, if it ran.
     pub inlier_ratio: Option<f64>,
@@ -72,9 +75,10 @@ pub struct CandidateReport {
 /// `max(search_angular_rad, kσ_θ)`, with `σ`, `σ_θ` from the covariance relative to `c`
 /// ([`RelativeUncertainty::relative_covariance`]: the window grows with the drift since `c`
 /// was last seen, not since the last closure anywhere);
-/// a score below `min_score` rejects it, and so does a runner-up (the best pose more than
+/// a score below `min_score` rejects it, and so does a rival (any pose more than
 /// `ambiguity_separation_m` from the match) scoring above `max_runner_up_ratio` times the
-/// match's score: the scan fits two places of the submap. The best pose is refined by point-to-line ICP against
+/// match's score ([`correlative_match_unambiguous`](crate::correlative_match_unambiguous)):
+/// the scan fits two places of the submap. The best pose is refined by point-to-line ICP against
 /// the submap, which must keep `min_inlier_ratio` of the query's points within
 /// `refine_max_distance_m`, an RMSE below `max_rmse_m`, no degenerate direction, and stay
 /// within `max_refine_shift_m` of the correlative pose. The closure's information is the
@@ -257,10 +261,21 @@ impl LoopDetector {
         );
         // one point per grid cell is all the correlative score can tell apart
         let coarse_query = voxel_downsample(&query, cfg.grid_resolution_m);
-        let separation = (cfg.max_runner_up_ratio < 1.0).then_some(cfg.ambiguity_separation_m);
-        let Some((found, runner_up)) =
-            correlative_match_with_runner_up(&grid, &coarse_query, &prior, &window, separation)
-        else {
+        // the ambiguity test as a decision (a rival above the ratio, not the runner-up's score)
+        let searched = if cfg.max_runner_up_ratio < 1.0 {
+            correlative_match_unambiguous(
+                &grid,
+                &coarse_query,
+                &prior,
+                &window,
+                cfg.min_score,
+                cfg.ambiguity_separation_m,
+                cfg.max_runner_up_ratio,
+            )
+        } else {
+            correlative_match(&grid, &coarse_query, &prior, &window).map(|m| (m, None))
+        };
+        let Some((found, runner_up)) = searched else {
             report.rejected = Some("the query has no points".into());
             return (report, None);
         };
