@@ -297,7 +297,8 @@ pub trait LoopCloser {
         points: &[Self::Point],
         world_from_sensor: &Self::Pose,
     ) -> Result<(), Self::Error>;
-    /// Replaces the pose estimates of keyframes (after an optimisation).
+    /// Replaces the pose estimates of keyframes (after an optimisation): the pipeline passes
+    /// the keyframes whose pose changed, so a keyframe not listed keeps the pose it has.
     fn update_poses(&mut self, poses: &[(u64, Self::Pose)]);
     /// Searches for closures of keyframe `query` against older keyframes. `uncertainty` gives
     /// the covariance of the query's pose relative to each candidate, which bounds the search

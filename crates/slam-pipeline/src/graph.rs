@@ -84,6 +84,9 @@ pub struct Keyframe {
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct KeyframeGraph {
     keyframes: Vec<Keyframe>,
+    /// Per keyframe, the optimiser's value it was last taken from (`None`: never, or set
+    /// since): [`KeyframeGraph::update_from`] rebuilds only the poses whose value changed.
+    taken: Vec<Option<Se2>>,
     edges: Vec<GraphEdge>,
     loop_pairs: BTreeMap<(u64, u64), usize>,
 }
@@ -134,6 +137,7 @@ impl KeyframeGraph {
     pub fn heap_bytes(&self) -> usize {
         use std::mem::size_of;
         self.keyframes.capacity() * size_of::<Keyframe>()
+            + self.taken.capacity() * size_of::<Option<Se2>>()
             + self
                 .keyframes
                 .iter()
@@ -151,6 +155,7 @@ impl KeyframeGraph {
     ) -> u64 {
         let id = self.keyframes.len() as u64;
         self.keyframes.push(Keyframe { id, stamp, world_from_sensor, points });
+        self.taken.push(None);
         id
     }
     /// Adds the odometry edge `from → from + 1` with information `information × scale`
@@ -274,19 +279,42 @@ impl KeyframeGraph {
         *edges_done = self.edges.len();
         Ok(())
     }
-    /// Takes the keyframe poses from optimised `values`.
-    pub fn update_from(&mut self, values: &Values) -> Result<(), PipelineError> {
-        for k in &mut self.keyframes {
-            let v = values.get(keyframe_key(k.id))?.to_xytheta();
+    /// Takes the keyframe poses from optimised `values` and returns those that changed,
+    /// `(id, world_from_sensor)` in id order. A pose is rebuilt only when its value differs
+    /// from the one it was last taken from, so an incremental back end that moved a few
+    /// keyframes costs a walk over the values, not a rebuild of every pose.
+    pub fn update_from(&mut self, values: &Values) -> Result<Vec<(u64, Se2)>, PipelineError> {
+        let mut changed = Vec::new();
+        // the keyframes' keys in the values, in key order (= id order)
+        let mut stored = values.iter().filter(|(k, _)| k.symbol() == b'x').peekable();
+        for (k, taken) in self.keyframes.iter_mut().zip(&mut self.taken) {
+            let key = keyframe_key(k.id).id();
+            while stored.next_if(|(id, _)| *id < key).is_some() {}
+            let value = match stored.next_if(|(id, _)| *id == key) {
+                Some((_, v)) => v.as_any().downcast_ref::<Se2>(),
+                None => None,
+            };
+            // a missing or mistyped value: the typed lookup names the error
+            let value = match value {
+                Some(v) => v,
+                None => values.get(keyframe_key(k.id))?,
+            };
+            if taken.as_ref() == Some(value) {
+                continue;
+            }
+            *taken = Some(*value);
+            let v = value.to_xytheta();
             // Rebuilt from (x, y, θ): the rotation is exactly unit-norm again.
             k.world_from_sensor = Se2::new(v.x, v.y, v.z);
+            changed.push((k.id, k.world_from_sensor));
         }
-        Ok(())
+        Ok(changed)
     }
     /// Replaces keyframe poses directly (tests and external back ends).
     pub fn set_pose(&mut self, id: u64, world_from_sensor: Se2) {
         if let Some(k) = self.keyframes.get_mut(id as usize) {
             k.world_from_sensor = world_from_sensor;
+            self.taken[id as usize] = None;
         }
     }
 }
@@ -298,5 +326,46 @@ trait InverseSe2 {
 impl InverseSe2 for Se2 {
     fn inverse_se2(&self) -> Se2 {
         slam_core::LieGroup::inverse(self)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `update_from` rebuilds and returns only the poses whose value changed, and a pose set
+    /// by hand is taken from the values again at the next update.
+    #[test]
+    fn update_from_returns_the_poses_that_moved() {
+        let mut g = KeyframeGraph::default();
+        let mut values = Values::new();
+        for i in 0..4 {
+            let pose = Se2::new(i as f64, 0.5 * i as f64, 0.1 * i as f64);
+            let id = g.add_keyframe(Timestamp::from_nanos(i), pose, Vec::new());
+            values.insert(keyframe_key(id), pose).unwrap();
+        }
+        // another symbol before and after the keyframes' does not confuse the walk
+        values.insert(Key::<Se2>::new(b'a', 0), Se2::new(0.0, 0.0, 0.0)).unwrap();
+        values.insert(Key::<Se2>::new(b'z', 9), Se2::new(0.0, 0.0, 0.0)).unwrap();
+        let ids = |m: &[(u64, Se2)]| m.iter().map(|(id, _)| *id).collect::<Vec<_>>();
+        assert_eq!(ids(&g.update_from(&values).unwrap()), [0, 1, 2, 3]);
+        assert!(g.update_from(&values).unwrap().is_empty());
+        let moved = Se2::new(7.0, 8.0, 0.3);
+        values.update(keyframe_key(2), moved).unwrap();
+        let m = g.update_from(&values).unwrap();
+        assert_eq!(ids(&m), [2]);
+        let v = moved.to_xytheta();
+        assert_eq!(
+            g.keyframes()[2].world_from_sensor.to_xytheta(),
+            Se2::new(v.x, v.y, v.z).to_xytheta()
+        );
+        g.set_pose(1, Se2::new(-1.0, -1.0, 0.0));
+        assert_eq!(ids(&g.update_from(&values).unwrap()), [1]);
+        let v = values.get(keyframe_key(1)).unwrap().to_xytheta();
+        let want = Se2::new(v.x, v.y, v.z).to_xytheta();
+        assert_eq!(g.keyframes()[1].world_from_sensor.to_xytheta(), want);
+        // a missing keyframe value is the typed lookup's error
+        values.remove(keyframe_key(3).id());
+        assert!(g.update_from(&values).is_err());
     }
 }

@@ -663,12 +663,10 @@ where
             .optimizer
             .optimize(&self.factor_graph, &mut self.values)
             .map_err(|e| stage_err("pose-graph optimiser", stamp)(Box::new(e)))?;
-        self.graph.update_from(&self.values)?;
+        let moved = self.graph.update_from(&self.values)?;
         self.summary.optimizations += 1;
         self.summary.last_optimization = Some(summary.clone());
-        let poses: Vec<(u64, Se2)> =
-            self.graph.keyframes().iter().map(|k| (k.id, k.world_from_sensor)).collect();
-        self.stages.loop_closer.update_poses(&poses);
+        self.stages.loop_closer.update_poses(&moved);
         if let (Some(last), Some(last_odom)) = (self.graph.last(), self.last_keyframe_odom) {
             let corrected_from_world = last.world_from_sensor.compose(&last_odom.inverse());
             self.stages.odometry.correct(&corrected_from_world);

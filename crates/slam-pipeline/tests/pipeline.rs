@@ -119,10 +119,18 @@ fn loop_edges_are_added_once_and_trigger_an_optimisation_that_moves_the_front_en
     assert_eq!(st.odometry.corrections.len(), 2);
     let c0 = st.odometry.corrections[0];
     assert_se2_close(&c0.compose(&poses[9]), &x3, 1e-12);
-    // The loop closer got every keyframe's new pose.
+    // The loop closer got the poses whose value changed: every keyframe the first time
+    // (none was taken from the optimiser before), then the new keyframe 4 at its target but
+    // not keyframe 3, which the optimiser left where it was (this stub is a batch optimiser:
+    // the others are written back as the pipeline holds them, rounded, so they may appear).
     assert_eq!(st.loop_closer.updates.len(), 2);
-    assert_eq!(st.loop_closer.updates[1].len(), 5);
-    assert_se2_close(&st.loop_closer.updates[1][4].1, &x4, 1e-12);
+    let ids = |u: &[(u64, Se2)]| u.iter().map(|(id, _)| *id).collect::<Vec<_>>();
+    assert_eq!(ids(&st.loop_closer.updates[0]), [0, 1, 2, 3]);
+    assert_se2_close(&st.loop_closer.updates[0][3].1, &x3, 1e-12);
+    let second = &st.loop_closer.updates[1];
+    assert!(!ids(second).contains(&3), "{:?}", ids(second));
+    assert_eq!(second.last().map(|u| u.0), Some(4));
+    assert_se2_close(&second[second.len() - 1].1, &x4, 1e-12);
     // Every scan: its keyframe's final pose × its odometry relative to it.
     let kfs = out.graph.keyframes();
     assert_se2_close(&kfs[3].world_from_sensor, &x3, 1e-12);
