@@ -381,3 +381,22 @@ fn assign_copies_in_place_or_clones_when_shapes_differ() {
     assert!(!fewer.contains(Key::<Se2>::new(b'x', 7).id()));
     assert_eq!(fewer.get(b).unwrap(), src.get(b).unwrap());
 }
+
+#[test]
+fn a_value_is_written_in_place_through_get_dyn_mut() {
+    let mut values = Values::new();
+    let key = Key::<Se2>::new(b'x', 3);
+    values.insert(key, Se2::new(1.0, 2.0, 0.5)).unwrap();
+    let src = Se2::new(-1.0, 0.0, 0.25);
+    let dst = values.get_dyn_mut(key.id()).unwrap();
+    assert!(dst.assign_from(&src));
+    dst.retract_in_place(&[0.5, 0.0, 0.0]);
+    let mut want: Box<dyn slam_core::graph::DynVariable> = Box::new(src);
+    want.retract_in_place(&[0.5, 0.0, 0.0]);
+    let want = *want.as_any().downcast_ref::<Se2>().unwrap();
+    assert_eq!(*values.get(key).unwrap(), want);
+    // another type is refused, and the value stays
+    assert!(!values.get_dyn_mut(key.id()).unwrap().assign_from(&Se3::identity()));
+    assert_eq!(*values.get(key).unwrap(), want);
+    assert!(values.get_dyn_mut(Key::<Se2>::new(b'x', 4).id()).is_none());
+}

@@ -1077,8 +1077,21 @@ impl GraphOptimizer for IncrementalOptimizer {
             self.dirty.iter_mut().for_each(|d| *d = false);
         } else {
             for v in 0..self.keys.len() {
-                if std::mem::take(&mut self.dirty[v]) {
-                    values.insert_boxed(self.keys[v], self.estimate_of(self.keys[v])?);
+                if !std::mem::take(&mut self.dirty[v]) {
+                    continue;
+                }
+                // θ ⊕ Δ written over the caller's value in place (no allocation per variable)
+                let key = self.keys[v];
+                let theta = self.theta.get_dyn(key)?;
+                let mut in_place = false;
+                if let Some(dst) = values.get_dyn_mut(key)
+                    && dst.assign_from(theta)
+                {
+                    dst.retract_in_place(&self.delta[v]);
+                    in_place = true;
+                }
+                if !in_place {
+                    values.insert_boxed(key, self.estimate_of(key)?);
                 }
             }
         }

@@ -84,6 +84,11 @@ impl Values {
     pub fn get_dyn(&self, key: KeyId) -> Result<&dyn DynVariable, ValuesError> {
         self.map.get(&key).map(|b| b.as_ref()).ok_or(ValuesError::Missing { key })
     }
+    /// The untyped variable under `key`, mutably (for generic code that writes estimates in
+    /// place, [`DynVariable::assign_from`] then [`DynVariable::retract_in_place`]).
+    pub fn get_dyn_mut(&mut self, key: KeyId) -> Option<&mut dyn DynVariable> {
+        self.map.get_mut(&key).map(|b| b.as_mut() as &mut dyn DynVariable)
+    }
     /// Whether `key` is present.
     pub fn contains(&self, key: KeyId) -> bool {
         self.map.contains_key(&key)
