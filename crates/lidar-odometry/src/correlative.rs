@@ -248,17 +248,28 @@ pub fn correlative_match_with_runner_up(
     separation_m: Option<f64>,
 ) -> Option<(CorrelativeMatch, Option<CorrelativeMatch>)> {
     let rival = separation_m.map(|separation_m| Rival::Best { separation_m });
-    branch_and_bound(grid, points, prior, window, rival)
+    let (best, runner_up) = branch_and_bound(grid, points, prior, window, None, rival)?;
+    Some((best?, runner_up))
 }
 
-/// [`correlative_match`], then the ambiguity test as a decision: when the best scores at
-/// least `min_score`, a *rival* is a pose of the window more than `separation_m` from the
-/// best's translation that scores above `max_ratio` times the best's score. The same branch
-/// and bound looks for one with every bound at or below that threshold pruned, and stops at
-/// the first it finds, so the rival it returns need not be the runner-up (the best such
-/// pose): the decision "some pose beyond `separation_m` scores above `max_ratio · s`" is the
-/// one [`correlative_match_with_runner_up`]'s runner-up gives, at a fraction of its cost, and
-/// a best below `min_score` costs no second search at all.
+/// What [`correlative_match_unambiguous`] found.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AmbiguityTest {
+    /// The best pose, if it scores at least `min_score`.
+    pub best: Option<CorrelativeMatch>,
+    /// A rival of the best, if there is one.
+    pub rival: Option<CorrelativeMatch>,
+}
+
+/// [`correlative_match`] for a match that must score at least `min_score`, then the
+/// ambiguity test as a decision. The search prunes every block whose bound is below
+/// `min_score` (a best below it is not returned: nothing of the window qualifies); a *rival*
+/// of the best is a pose more than `separation_m` from the best's translation that scores
+/// above `max_ratio` times the best's score, and the second branch and bound looks for one
+/// with every bound at or below that threshold pruned, stopping at the first it finds (so
+/// it need not be the runner-up, the best such pose). The decisions are those of
+/// [`correlative_match_with_runner_up`]'s best and runner-up scores against the same
+/// thresholds, at a fraction of their cost. `None` for an empty scan.
 pub fn correlative_match_unambiguous(
     grid: &LikelihoodGrid,
     points: &[Point2<f64>],
@@ -267,9 +278,11 @@ pub fn correlative_match_unambiguous(
     min_score: f64,
     separation_m: f64,
     max_ratio: f64,
-) -> Option<(CorrelativeMatch, Option<CorrelativeMatch>)> {
-    let rival = Rival::Above { min_score, separation_m, max_ratio };
-    branch_and_bound(grid, points, prior, window, Some(rival))
+) -> Option<AmbiguityTest> {
+    let rival = Rival::Above { separation_m, max_ratio };
+    let (best, rival) =
+        branch_and_bound(grid, points, prior, window, Some(min_score), Some(rival))?;
+    Some(AmbiguityTest { best, rival })
 }
 
 /// The second search of [`branch_and_bound`].
@@ -278,7 +291,7 @@ enum Rival {
     /// The best pose beyond `separation_m`.
     Best { separation_m: f64 },
     /// Any pose beyond `separation_m` above `max_ratio` times the best's score.
-    Above { min_score: f64, separation_m: f64, max_ratio: f64 },
+    Above { separation_m: f64, max_ratio: f64 },
 }
 
 fn branch_and_bound(
@@ -286,8 +299,9 @@ fn branch_and_bound(
     points: &[Point2<f64>],
     prior: &Se2,
     window: &SearchWindow,
+    min_score: Option<f64>,
     rival: Option<Rival>,
-) -> Option<(CorrelativeMatch, Option<CorrelativeMatch>)> {
+) -> Option<(Option<CorrelativeMatch>, Option<CorrelativeMatch>)> {
     if points.is_empty() {
         return None;
     }
@@ -413,7 +427,11 @@ fn branch_and_bound(
         }
         best.map(to_match)
     };
-    let best = search(&|_, _| false, f64::NEG_INFINITY, false)?;
+    // scores at or above `min_score`: every bound strictly below it pruned
+    let floor = min_score.map_or(f64::NEG_INFINITY, f64::next_down);
+    let Some(best) = search(&|_, _| false, floor, false) else {
+        return Some((None, None));
+    };
     let beyond = |sep: f64| {
         let centre = (best.pose.translation() - t0) / res;
         let sep2 = (sep / res) * (sep / res);
@@ -426,11 +444,11 @@ fn branch_and_bound(
         Some(Rival::Best { separation_m }) => {
             search(&beyond(separation_m), f64::NEG_INFINITY, false)
         }
-        Some(Rival::Above { min_score, separation_m, max_ratio }) => (best.score >= min_score)
-            .then(|| search(&beyond(separation_m), max_ratio * best.score, true))
-            .flatten(),
+        Some(Rival::Above { separation_m, max_ratio }) => {
+            search(&beyond(separation_m), max_ratio * best.score, true)
+        }
     };
-    Some((best, runner_up))
+    Some((Some(best), runner_up))
 }
 
 #[cfg(test)]
@@ -530,10 +548,10 @@ mod tests {
         }
     }
 
-    /// The decision of [`correlative_match_unambiguous`] is the runner-up's: a rival exactly
-    /// when the runner-up scores above the ratio times the best, the rival then beyond the
-    /// separation and above that threshold; the best is the same; a best below `min_score`
-    /// gets no rival (a seeded sweep of 80 cases and ratios from 0.3 to 1).
+    /// The decisions of [`correlative_match_unambiguous`] are the full search's: a rival
+    /// exactly when the runner-up scores above the ratio times the best, the rival then beyond
+    /// the separation and above that threshold; the same best, kept at a `min_score` equal to
+    /// its score and none (nor a rival) just above it (a seeded sweep of 80 cases and ratios from 0.3 to 1).
     #[test]
     fn the_ambiguity_decision_is_the_runner_ups() {
         use rand::Rng;
@@ -561,9 +579,10 @@ mod tests {
             let ratio = r.random_range(0.3..1.0);
             let (best, second) =
                 correlative_match_with_runner_up(&g, &scan, &prior, &window, Some(0.5)).unwrap();
-            let (found, rival) =
+            let test =
                 correlative_match_unambiguous(&g, &scan, &prior, &window, 0.0, 0.5, ratio).unwrap();
-            assert_eq!(found, best, "case {case}");
+            let rival = test.rival;
+            assert_eq!(test.best, Some(best), "case {case}");
             let want = second.is_some_and(|s| s.score > ratio * best.score);
             assert_eq!(rival.is_some(), want, "case {case}: {second:?} {rival:?} {ratio}");
             if let Some(rival) = rival {
@@ -574,17 +593,13 @@ mod tests {
             } else {
                 clear += 1;
             }
-            let (_, none) = correlative_match_unambiguous(
-                &g,
-                &scan,
-                &prior,
-                &window,
-                best.score + 0.01,
-                0.5,
-                ratio,
-            )
-            .unwrap();
-            assert!(none.is_none(), "case {case}");
+            // a threshold at the best's score keeps it, one just above finds nothing
+            let min = best.score;
+            let at = correlative_match_unambiguous(&g, &scan, &prior, &window, min, 0.5, ratio);
+            assert_eq!(at.and_then(|t| t.best), Some(best), "case {case}");
+            let over = min.next_up();
+            let none = correlative_match_unambiguous(&g, &scan, &prior, &window, over, 0.5, ratio);
+            assert_eq!(none, Some(AmbiguityTest { best: None, rival: None }), "case {case}");
         }
         assert!(ambiguous > 10 && clear > 10, "{ambiguous} ambiguous, {clear} clear");
     }

@@ -12,7 +12,7 @@ pub mod raycast;
 
 pub use config::{IcpConfig, LidarConfig, LineAnchor, LoopClosureConfig, OdometryConfig};
 pub use correlative::{
-    CorrelativeMatch, LikelihoodGrid, SearchWindow, correlative_match,
+    AmbiguityTest, CorrelativeMatch, LikelihoodGrid, SearchWindow, correlative_match,
     correlative_match_unambiguous, correlative_match_with_runner_up,
 };
 pub use error::LidarError;

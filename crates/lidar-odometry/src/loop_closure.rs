@@ -6,9 +6,7 @@ use slam_core::stages::LoopClosure;
 use slam_core::{LieGroup, LoopCloser, RelativeUncertainty, Se2, Timestamp};
 
 use crate::config::LoopClosureConfig;
-use crate::correlative::{
-    LikelihoodGrid, SearchWindow, correlative_match, correlative_match_unambiguous,
-};
+use crate::correlative::{LikelihoodGrid, SearchWindow, correlative_match_unambiguous};
 use crate::error::{LidarError, check_finite};
 use crate::grid::voxel_downsample;
 use crate::icp::{LineMap, PointToLineIcp};
@@ -31,7 +29,8 @@ fn widen(p: &[f32; 2]) -> Point2<f64> {
 pub struct CandidateReport {
     /// The candidate keyframe (the submap's anchor).
     pub matched: u64,
-    /// The correlative score (mean likelihood, `[0, 1]`), if the search ran.
+    /// The correlative score (mean likelihood, `[0, 1]`), if the search found a pose scoring
+    /// at least `min_score`.
     pub score: Option<f64>,
     /// The score of a rival (a pose more than `ambiguity_separation_m` from the match scoring
     /// above `max_runner_up_ratio` times it; the first the search found, not necessarily the
@@ -261,31 +260,27 @@ impl LoopDetector {
         );
         // one point per grid cell is all the correlative score can tell apart
         let coarse_query = voxel_downsample(&query, cfg.grid_resolution_m);
-        // the ambiguity test as a decision (a rival above the ratio, not the runner-up's score)
-        let searched = if cfg.max_runner_up_ratio < 1.0 {
-            correlative_match_unambiguous(
-                &grid,
-                &coarse_query,
-                &prior,
-                &window,
-                cfg.min_score,
-                cfg.ambiguity_separation_m,
-                cfg.max_runner_up_ratio,
-            )
-        } else {
-            correlative_match(&grid, &coarse_query, &prior, &window).map(|m| (m, None))
-        };
-        let Some((found, runner_up)) = searched else {
+        // the score test and the ambiguity test as decisions (no score below `min_score`,
+        // no runner-up's score, only whether a rival beats the ratio)
+        let Some(test) = correlative_match_unambiguous(
+            &grid,
+            &coarse_query,
+            &prior,
+            &window,
+            cfg.min_score,
+            cfg.ambiguity_separation_m,
+            cfg.max_runner_up_ratio,
+        ) else {
             report.rejected = Some("the query has no points".into());
             return (report, None);
         };
+        let Some(found) = test.best else {
+            report.rejected = Some(format!("no pose of the window scores {}", cfg.min_score));
+            return (report, None);
+        };
+        let runner_up = test.rival;
         report.score = Some(found.score);
         report.runner_up_score = runner_up.map(|r| r.score);
-        if found.score < cfg.min_score {
-            report.rejected =
-                Some(format!("correlative score {:.3} below {}", found.score, cfg.min_score));
-            return (report, None);
-        }
         if let Some(r) = runner_up
             && r.score > cfg.max_runner_up_ratio * found.score
         {
