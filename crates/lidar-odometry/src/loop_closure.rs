@@ -76,7 +76,7 @@ pub struct CandidateReport {
 /// was last seen, not since the last closure anywhere);
 /// a score below `min_score` rejects it, and so does a rival (any pose more than
 /// `ambiguity_separation_m` from the match) scoring above `max_runner_up_ratio` times the
-/// match's score ([`correlative_match_unambiguous`](crate::correlative_match_unambiguous)):
+/// match's score ([`correlative_match_unambiguous`]):
 /// the scan fits two places of the submap. The best pose is refined by point-to-line ICP against
 /// the submap, which must keep `min_inlier_ratio` of the query's points within
 /// `refine_max_distance_m`, an RMSE below `max_rmse_m`, no degenerate direction, and stay
