@@ -513,31 +513,41 @@ mod tests {
         best
     }
 
+    /// A seeded random case: clutter, a window (half-width from `min_linear_m` to 2.5 m), its
+    /// grid, a scan of part of the clutter seen from a random pose, and a prior near it.
+    fn random_case(
+        r: &mut impl rand::Rng,
+        min_linear_m: f64,
+        coarse_factor: usize,
+    ) -> (LikelihoodGrid, Vec<Point2<f64>>, Se2, SearchWindow) {
+        use slam_core::LieGroup;
+        let map: Vec<_> = (0..r.random_range(20..200))
+            .map(|_| Point2::new(r.random_range(-6.0..6.0), r.random_range(-6.0..6.0)))
+            .collect();
+        let window = SearchWindow {
+            linear_m: r.random_range(min_linear_m..2.5),
+            angular_rad: r.random_range(0.0..0.3),
+            angular_step_rad: 0.05,
+            coarse_factor,
+        };
+        let g = LikelihoodGrid::new(&map, 0.1, 0.1, window.linear_m);
+        let truth = Se2::new(r.random_range(-0.5..0.5), r.random_range(-0.5..0.5), 0.1);
+        let scan: Vec<_> = map
+            .iter()
+            .take(r.random_range(5..60))
+            .map(|p| truth.inverse().transform_point(p))
+            .collect();
+        let prior = Se2::new(r.random_range(-0.5..0.5), r.random_range(-0.5..0.5), 0.0);
+        (g, scan, prior, window)
+    }
+
     /// The branch and bound's best and runner-up scores are the exhaustive search's, on
     /// random clutter, windows and coarse factors (a seeded sweep of 60 cases).
     #[test]
     fn the_branch_and_bound_finds_the_exhaustive_maximum() {
-        use rand::Rng;
-        use slam_core::LieGroup;
         let mut r = slam_testkit::rng(5);
         for case in 0..60 {
-            let map: Vec<_> = (0..r.random_range(20..200))
-                .map(|_| Point2::new(r.random_range(-6.0..6.0), r.random_range(-6.0..6.0)))
-                .collect();
-            let window = SearchWindow {
-                linear_m: r.random_range(0.2..2.5),
-                angular_rad: r.random_range(0.0..0.3),
-                angular_step_rad: 0.05,
-                coarse_factor: [1, 2, 3, 4, 8][case % 5],
-            };
-            let g = LikelihoodGrid::new(&map, 0.1, 0.1, window.linear_m);
-            let truth = Se2::new(r.random_range(-0.5..0.5), r.random_range(-0.5..0.5), 0.1);
-            let scan: Vec<_> = map
-                .iter()
-                .take(r.random_range(5..60))
-                .map(|p| truth.inverse().transform_point(p))
-                .collect();
-            let prior = Se2::new(r.random_range(-0.5..0.5), r.random_range(-0.5..0.5), 0.0);
+            let (g, scan, prior, window) = random_case(&mut r, 0.2, [1, 2, 3, 4, 8][case % 5]);
             let (best, second) =
                 correlative_match_with_runner_up(&g, &scan, &prior, &window, Some(0.5)).unwrap();
             let want = brute_force(&g, &scan, &prior, &window, None).unwrap();
@@ -555,27 +565,10 @@ mod tests {
     #[test]
     fn the_ambiguity_decision_is_the_runner_ups() {
         use rand::Rng;
-        use slam_core::LieGroup;
         let mut r = slam_testkit::rng(9);
         let (mut ambiguous, mut clear) = (0, 0);
         for case in 0..80 {
-            let map: Vec<_> = (0..r.random_range(20..200))
-                .map(|_| Point2::new(r.random_range(-6.0..6.0), r.random_range(-6.0..6.0)))
-                .collect();
-            let window = SearchWindow {
-                linear_m: r.random_range(0.6..2.5),
-                angular_rad: r.random_range(0.0..0.3),
-                angular_step_rad: 0.05,
-                coarse_factor: [1, 2, 4, 8][case % 4],
-            };
-            let g = LikelihoodGrid::new(&map, 0.1, 0.1, window.linear_m);
-            let truth = Se2::new(r.random_range(-0.5..0.5), r.random_range(-0.5..0.5), 0.1);
-            let scan: Vec<_> = map
-                .iter()
-                .take(r.random_range(5..60))
-                .map(|p| truth.inverse().transform_point(p))
-                .collect();
-            let prior = Se2::new(r.random_range(-0.5..0.5), r.random_range(-0.5..0.5), 0.0);
+            let (g, scan, prior, window) = random_case(&mut r, 0.6, [1, 2, 4, 8][case % 4]);
             let ratio = r.random_range(0.3..1.0);
             let (best, second) =
                 correlative_match_with_runner_up(&g, &scan, &prior, &window, Some(0.5)).unwrap();
