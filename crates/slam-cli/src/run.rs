@@ -312,6 +312,7 @@ pub(crate) fn run(args: &RunArgs) -> Result<Value> {
         loop_closer: lidar_odometry::LoopDetector::new(config.lidar.loop_closure.clone())?,
         optimizer: Backend::new(&config.optimizer)?,
         factors: PgoFactors,
+        deskewer: deskew::KnotDeskewer::default(),
     };
     let pipeline = Pipeline::new(config.pipeline.clone(), stages)?;
     let started = Instant::now();
@@ -402,6 +403,7 @@ pub(crate) fn run(args: &RunArgs) -> Result<Value> {
         },
         "fallbacks": s.fallbacks,
         "odometry_guesses": s.odometry_guesses,
+        "deskew": s.deskew.describe(),
         "duration_s": s.duration_s,
         "wall_s": wall_s,
         "realtime_factor": s.duration_s / wall_s,

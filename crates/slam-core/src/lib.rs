@@ -21,7 +21,7 @@ pub use sensor::{
 };
 pub use stages::{
     GraphOptimizer, LaserOdometry, LoopCloser, LoopClosure, MotionModel, MultiTargetFilter,
-    OdometryUpdate, Preintegrator, RelativeUncertainty, ScanRegistration,
+    OdometryUpdate, Preintegrator, RelativeUncertainty, ScanRegistration, SweepDeskewer,
 };
 pub use time::{TimeDelta, Timestamp};
 pub use trajectory::{StampedPose, Trajectory};

@@ -6,12 +6,14 @@
 //! object-safe once their associated types are fixed, and their methods work per scan or per
 //! batch, never per point, so hot loops stay monomorphised inside the implementing crate.
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, Point3};
 
 use crate::graph::{FactorGraph, KeyId, Values};
 use crate::lie::{NavState, Se3};
+use crate::sensor::TimedScan;
 use crate::sensor::{ImuBias, ImuSample};
 use crate::time::Timestamp;
+use crate::trajectory::StampedPose;
 
 /// The error bound of every stage trait.
 pub trait StageError: std::error::Error + Send + Sync + 'static {}
@@ -30,6 +32,30 @@ pub trait MotionModel {
     fn interval(&self) -> (Timestamp, Timestamp);
     /// The sensor pose at `t` in the model's fixed frame.
     fn fixed_from_sensor(&self, t: Timestamp) -> Result<Se3, Self::Error>;
+}
+
+/// Deskewing a sweep (the paper's Eq. 4–5): every point moved into the sensor frame at one
+/// reference time, given the sensor's motion over the sweep.
+///
+/// **Contract.** `motion` holds sensor poses in one fixed frame at strictly increasing times
+/// (at least two) whose span covers every point time of the sweep and `reference`; between two
+/// of them the pose is their geodesic interpolation (`Exp(s · Log(A⁻¹B))` on SE(3)), so two
+/// poses are a constant velocity and denser ones follow wheel odometry or IMU propagation.
+/// Point `pₙ` measured at `tₙ` becomes `T(reference)⁻¹ · T(tₙ) · pₙ`; `out` is cleared and
+/// receives the points in the scan's order. The caller chooses the motion (the pipeline's
+/// constant velocity, wheel odometry or IMU propagation); the implementation owns the per-point
+/// kernel. A sweep whose points all share one time is returned unchanged.
+pub trait SweepDeskewer {
+    /// Why the sweep could not be deskewed (motion not covering it, non-finite poses, ...).
+    type Error: StageError;
+    /// Deskews `scan` into `out` (see the trait's contract).
+    fn deskew(
+        &mut self,
+        scan: &TimedScan,
+        reference: Timestamp,
+        motion: &[StampedPose<Se3>],
+        out: &mut Vec<Point3<f64>>,
+    ) -> Result<(), Self::Error>;
 }
 
 /// IMU pre-integration between two keyframes with a fixed bias estimate.

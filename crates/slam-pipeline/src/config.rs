@@ -13,6 +13,10 @@
 //! max_odometry_gap_s = 1.0
 //! max_odometry_wait_s = 0.5
 //!
+//! [deskew]
+//! motion = "auto"
+//! velocity_baseline_s = 0.1
+//!
 //! [graph]
 //! odometry_sigmas = [0.02, 0.02, 0.01]
 //! odometry_information_scale = 1.0
@@ -117,6 +121,40 @@ impl Default for MotionConfig {
     }
 }
 
+/// Where the sensor's motion over a sweep comes from when the sweep is deskewed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum DeskewMotion {
+    /// Wheel odometry when its readings cover the sweep (and `motion.use_wheel_odometry` is
+    /// on), else constant velocity.
+    #[default]
+    Auto,
+    /// Constant velocity from the front end's last two scan poses (KISS-ICP's prior), even
+    /// when wheel odometry covers the sweep.
+    ConstantVelocity,
+    /// No deskew: every point is taken as measured at the scan's stamp.
+    Off,
+}
+
+/// Deskewing sweeps that carry per-point times (a sweep whose points all share one time,
+/// CARMEN's, is processed as it is). The deskewed points are expressed in the sensor frame
+/// at the scan's stamp, the time the trajectory gives the scan's pose at.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DeskewSettings {
+    /// The motion source. Default `auto`.
+    pub motion: DeskewMotion,
+    /// The constant velocity is the mean twist between the newest scan and the newest one
+    /// at least this much older (s) and at least two scans back. Default 0.1 s.
+    pub velocity_baseline_s: f64,
+}
+
+impl Default for DeskewSettings {
+    fn default() -> Self {
+        Self { motion: DeskewMotion::Auto, velocity_baseline_s: 0.1 }
+    }
+}
+
 /// The robust kernel put on loop-closure edges.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -192,6 +230,8 @@ pub struct PipelineConfig {
     pub variant: Variant,
     /// The motion guess.
     pub motion: MotionConfig,
+    /// Deskewing sweeps with per-point times.
+    pub deskew: DeskewSettings,
     /// The pose graph.
     pub graph: GraphConfig,
     /// The occupancy map.
@@ -214,6 +254,7 @@ impl PipelineConfig {
     /// Checks every value; the error names the key.
     pub fn validate(&self) -> Result<(), PipelineError> {
         positive("motion.max_odometry_gap_s", self.motion.max_odometry_gap_s)?;
+        positive("deskew.velocity_baseline_s", self.deskew.velocity_baseline_s)?;
         if !(self.motion.max_odometry_wait_s.is_finite() && self.motion.max_odometry_wait_s >= 0.0)
         {
             return Err(PipelineError::Config {

@@ -10,10 +10,15 @@ pub mod occupancy;
 pub mod pipeline;
 mod uncertainty;
 
-pub use config::{GraphConfig, LoopKernel, MotionConfig, PipelineConfig, Switches, Variant};
+pub use config::{
+    DeskewMotion, DeskewSettings, GraphConfig, LoopKernel, MotionConfig, PipelineConfig, Switches,
+    Variant,
+};
 pub use error::PipelineError;
 pub use graph::{EdgeKind, GraphEdge, Keyframe, KeyframeGraph, PoseGraphFactors, keyframe_key};
 pub use merge::{MergeError, Merged, merge_streams};
 pub use motion::{OdometryTrack, sensor_motion};
 pub use occupancy::{OccupancyConfig, OccupancyMap};
-pub use pipeline::{Finished, Pipeline, PipelineOutput, RunSummary, ScanPose, Stages};
+pub use pipeline::{
+    DeskewCounts, Finished, Pipeline, PipelineOutput, RunSummary, ScanPose, Stages,
+};

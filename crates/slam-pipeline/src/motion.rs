@@ -47,6 +47,15 @@ impl OdometryTrack {
             self.readings.pop_front();
         }
     }
+    /// The readings strictly between `a` and `b`, in time order.
+    pub fn readings_between(
+        &self,
+        a: Timestamp,
+        b: Timestamp,
+    ) -> impl Iterator<Item = (Timestamp, Se2)> + '_ {
+        let from = self.readings.partition_point(|r| r.0 <= a);
+        self.readings.range(from..).take_while(move |r| r.0 < b).copied()
+    }
     /// The odometry pose at `t`, interpolated between the readings that bracket it; `None` if
     /// `t` is outside the readings or the bracketing readings are too far apart.
     pub fn pose_at(&self, t: Timestamp) -> Option<Se2> {

@@ -3,15 +3,15 @@
 use std::collections::VecDeque;
 use std::time::Instant;
 
-use nalgebra::{DMatrix, Matrix3, Point2};
+use nalgebra::{DMatrix, Matrix3, Point2, Point3, Vector3};
 use slam_core::event::ScanEvent;
 use slam_core::stages::OptimizationSummary;
 use slam_core::{
-    FactorGraph, GraphOptimizer, LaserOdometry, LieGroup, LoopCloser, Se2, Se3, SensorEvent,
-    Timestamp, Values,
+    FactorGraph, GraphOptimizer, LaserOdometry, LieGroup, LoopCloser, Se2, Se3, SensorEvent, So3,
+    StampedPose, SweepDeskewer, Timestamp, Values,
 };
 
-use crate::config::{PipelineConfig, Variant};
+use crate::config::{DeskewMotion, PipelineConfig, Variant};
 use crate::error::PipelineError;
 use crate::graph::{KeyframeGraph, PoseGraphFactors};
 use crate::motion::{OdometryTrack, sensor_motion};
@@ -24,7 +24,7 @@ use crate::uncertainty::{GraphUncertainty, PendingStep};
 /// events) take their places here when a later issue wires them; until then the variants that
 /// need them are refused by [`Pipeline::new`].
 #[derive(Debug)]
-pub struct Stages<O, L, G, F> {
+pub struct Stages<O, L, G, F, D> {
     /// The laser-odometry front end (points `Point2<f64>` in the sensor frame, poses `Se2`).
     pub odometry: O,
     /// The loop closer (used when the variant has PGO).
@@ -33,6 +33,8 @@ pub struct Stages<O, L, G, F> {
     pub optimizer: G,
     /// Builds the SE(2) factors.
     pub factors: F,
+    /// Deskews sweeps that carry per-point times (every variant).
+    pub deskewer: D,
 }
 
 /// Where a scan ended up: anchored at a keyframe.
@@ -48,6 +50,49 @@ pub struct ScanPose {
     pub base_from_sensor: Se2,
     /// Whether the front end registered the scan (false: first scan or fallback).
     pub registered: bool,
+}
+
+/// How the sweeps were deskewed (see [`DeskewSettings`](crate::DeskewSettings)).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct DeskewCounts {
+    /// Sweeps deskewed with the wheel odometry's readings over the sweep.
+    pub wheel_odometry: usize,
+    /// Sweeps deskewed with the constant velocity of the front end's last two scan poses.
+    pub constant_velocity: usize,
+    /// Sweeps with per-point times left as measured because no motion was known yet (the
+    /// first scans of a run without odometry).
+    pub no_motion: usize,
+    /// Sweeps with per-point times left as measured because deskew is off.
+    pub off: usize,
+    /// Sweeps without per-point times (every point at the scan's stamp).
+    pub no_times: usize,
+}
+
+impl DeskewCounts {
+    /// One line for reports: `none: no per-point times` when no sweep had them, `off` when
+    /// deskew was switched off, else the count per motion source.
+    pub fn describe(&self) -> String {
+        let timed = self.wheel_odometry + self.constant_velocity + self.no_motion + self.off;
+        if timed == 0 {
+            return "none: no per-point times".to_owned();
+        }
+        if self.off == timed {
+            return "off".to_owned();
+        }
+        let mut parts = Vec::new();
+        for (n, what) in [
+            (self.wheel_odometry, "wheel odometry"),
+            (self.constant_velocity, "constant velocity"),
+            (self.no_motion, "not deskewed (no motion yet)"),
+            (self.off, "not deskewed (off)"),
+            (self.no_times, "no per-point times"),
+        ] {
+            if n > 0 {
+                parts.push(format!("{what}: {n}"));
+            }
+        }
+        format!("{} sweeps", parts.join(", "))
+    }
 }
 
 /// What a run counted.
@@ -70,6 +115,8 @@ pub struct RunSummary {
     pub fallbacks: usize,
     /// Scans that had a wheel-odometry motion guess.
     pub odometry_guesses: usize,
+    /// How the sweeps were deskewed.
+    pub deskew: DeskewCounts,
     /// Time from the first to the last event (s).
     pub duration_s: f64,
     /// The last optimisation's summary.
@@ -142,21 +189,24 @@ impl PipelineOutput {
 }
 
 /// A finished run's output and the stages handed back.
-pub type Finished<O, L, G, F> = (PipelineOutput, Stages<O, L, G, F>);
+pub type Finished<O, L, G, F, D> = (PipelineOutput, Stages<O, L, G, F, D>);
 
 /// A scan waiting for odometry to cover its stamp.
 #[derive(Debug)]
 struct Pending {
     index: usize,
     scan: ScanEvent,
+    /// The latest time odometry must reach to cover the scan (its stamp, or its last point's
+    /// time when it is to be deskewed).
+    end: Timestamp,
 }
 
 /// The SLAM pipeline (see the crate documentation).
 #[derive(Debug)]
-pub struct Pipeline<O, L, G, F> {
+pub struct Pipeline<O, L, G, F, D> {
     config: PipelineConfig,
     loop_kernel: slam_core::RobustKernel,
-    stages: Stages<O, L, G, F>,
+    stages: Stages<O, L, G, F, D>,
     graph: KeyframeGraph,
     scans: Vec<ScanPose>,
     summary: RunSummary,
@@ -181,6 +231,14 @@ pub struct Pipeline<O, L, G, F> {
     /// The odometry step to the latest keyframe (for its uncertainty relative to older ones
     /// before the optimiser has it).
     last_step: Option<PendingStep>,
+    /// The front end's poses of the latest scans (in its current world frame) and their
+    /// stamps, newest last, for the constant velocity of the deskew.
+    recent_scans: VecDeque<(Timestamp, Se2)>,
+    /// The sensor's velocity (SE(2) tangent per second) between the last two scans.
+    velocity: Option<Vector3<f64>>,
+    /// Buffers of the deskew: the motion's knots and the deskewed points.
+    knots: Vec<StampedPose<Se3>>,
+    deskewed: Vec<Point3<f64>>,
 }
 
 fn stage_err(
@@ -188,6 +246,24 @@ fn stage_err(
     stamp: Timestamp,
 ) -> impl Fn(Box<dyn std::error::Error + Send + Sync>) -> PipelineError {
     move |source| PipelineError::Stage { stage, stamp, source }
+}
+
+/// A planar pose as a 3-D one (`z = 0`, rotation about `z`).
+fn lifted(p: &Se2) -> Se3 {
+    let t = p.translation();
+    Se3::new(So3::exp(&Vector3::new(0.0, 0.0, p.angle_rad())), Vector3::new(t.x, t.y, 0.0))
+}
+
+/// The earliest and latest point time of a scan.
+fn time_extent(scan: &ScanEvent) -> (Timestamp, Timestamp) {
+    scan.scan.points.iter().fold((scan.scan.stamp, scan.scan.stamp), |(lo, hi), p| {
+        (if p.t < lo { p.t } else { lo }, if p.t > hi { p.t } else { hi })
+    })
+}
+
+/// Whether a scan's points carry times of their own (not all the same).
+fn has_point_times(scan: &ScanEvent) -> bool {
+    scan.scan.points.first().is_some_and(|f| scan.scan.points.iter().any(|p| p.t != f.t))
 }
 
 /// The planar part of a mounting pose (x, y, yaw).
@@ -226,16 +302,20 @@ fn finite(p: &Se2) -> bool {
     p.to_xytheta().iter().all(|v| v.is_finite())
 }
 
-impl<O, L, G, F> Pipeline<O, L, G, F>
+impl<O, L, G, F, D> Pipeline<O, L, G, F, D>
 where
     O: LaserOdometry<Point = Point2<f64>, Pose = Se2>,
     L: LoopCloser<Point = Point2<f64>, Pose = Se2>,
     G: GraphOptimizer,
     F: PoseGraphFactors,
+    D: SweepDeskewer,
 {
     /// A pipeline with `config` over `stages`; errors on invalid configuration and on a
     /// variant whose stages are not wired yet (IMU pre-integration, CBMeMBer).
-    pub fn new(config: PipelineConfig, stages: Stages<O, L, G, F>) -> Result<Self, PipelineError> {
+    pub fn new(
+        config: PipelineConfig,
+        stages: Stages<O, L, G, F, D>,
+    ) -> Result<Self, PipelineError> {
         config.validate()?;
         let switches = config.variant.switches();
         if switches.imu_preintegration {
@@ -271,6 +351,10 @@ where
             values: Values::new(),
             edges_in_factor_graph: 0,
             last_step: None,
+            recent_scans: VecDeque::new(),
+            velocity: None,
+            knots: Vec::new(),
+            deskewed: Vec::new(),
         })
     }
 
@@ -283,7 +367,7 @@ where
         &self.summary
     }
     /// The stages (for inspection).
-    pub fn stages(&self) -> &Stages<O, L, G, F> {
+    pub fn stages(&self) -> &Stages<O, L, G, F, D> {
         &self.stages
     }
     /// Bytes the pipeline itself holds (not its stages'): the keyframe graph
@@ -331,7 +415,7 @@ where
         mut self,
         events: impl IntoIterator<Item = Result<SensorEvent, E>>,
         mut on_event: impl FnMut(Timestamp),
-    ) -> Result<Finished<O, L, G, F>, PipelineError>
+    ) -> Result<Finished<O, L, G, F, D>, PipelineError>
     where
         E: std::error::Error + Send + Sync + 'static,
     {
@@ -361,12 +445,17 @@ where
         match event {
             SensorEvent::Scan(scan) => {
                 validate_scan(index, &scan)?;
+                // a sweep to be deskewed with odometry waits for readings up to its last point
+                let end = match self.config.deskew.motion {
+                    DeskewMotion::Auto => time_extent(&scan).1,
+                    DeskewMotion::ConstantVelocity | DeskewMotion::Off => scan.scan.stamp,
+                };
                 let waits = self.config.motion.use_wheel_odometry
-                    && scan.odom_from_base.is_none()
+                    && (scan.odom_from_base.is_none() || end > scan.scan.stamp)
                     && !self.odometry_track.is_empty()
-                    && self.odometry_track.latest().is_some_and(|l| l < scan.scan.stamp);
+                    && self.odometry_track.latest().is_some_and(|l| l < end);
                 if waits || !self.pending.is_empty() {
-                    self.pending.push_back(Pending { index, scan });
+                    self.pending.push_back(Pending { index, scan, end });
                 } else {
                     self.process_scan(&scan)?;
                 }
@@ -393,7 +482,7 @@ where
     fn flush_pending(&mut self, now: Timestamp, all: bool) -> Result<(), PipelineError> {
         while let Some(front) = self.pending.front() {
             let stamp = front.scan.scan.stamp;
-            let covered = self.odometry_track.latest().is_some_and(|l| l >= stamp);
+            let covered = self.odometry_track.latest().is_some_and(|l| l >= front.end);
             let waited = now.seconds_since(stamp) > self.config.motion.max_odometry_wait_s;
             if !(covered || waited || all) {
                 break;
@@ -411,7 +500,7 @@ where
     }
 
     /// [`Pipeline::finish`], also handing back the stages (for their own statistics).
-    pub fn finish_with_stages(mut self) -> Result<Finished<O, L, G, F>, PipelineError> {
+    pub fn finish_with_stages(mut self) -> Result<Finished<O, L, G, F, D>, PipelineError> {
         let now = self.last_time.unwrap_or(Timestamp::from_nanos(0));
         self.flush_pending(now, true)?;
         if self.scans.is_empty() {
@@ -459,6 +548,7 @@ where
         let stamp = scan.scan.stamp;
         let base_from_sensor = planar(&scan.base_from_sensor);
         let odom = self.odom_pose_at(scan);
+        let points = self.deskewed_points(scan, &base_from_sensor)?;
         self.odometry_track.forget_before(stamp);
         let guess = match (self.previous_odom, odom) {
             (Some(prev), Some(now)) => Some(sensor_motion(&prev, &now, &base_from_sensor)),
@@ -468,12 +558,6 @@ where
         if guess.is_some() {
             self.summary.odometry_guesses += 1;
         }
-        let points: Vec<Point2<f64>> = scan
-            .scan
-            .points
-            .iter()
-            .map(|p| Point2::new(p.p_in_sensor.x, p.p_in_sensor.y))
-            .collect();
         let update = self
             .stages
             .odometry
@@ -492,6 +576,7 @@ where
                 source: format!("non-finite pose {pose:?}").into(),
             });
         }
+        self.record_velocity(stamp, pose);
         let first = self.graph.keyframes().is_empty();
         if first || update.keyframe {
             let points32: Vec<[f32; 2]> = points.iter().map(|p| [p.x as f32, p.y as f32]).collect();
@@ -556,6 +641,84 @@ where
             });
         }
         Ok(())
+    }
+
+    /// The scan's points, deskewed to its stamp when it carries per-point times (module
+    /// [`config`](crate::config)'s `[deskew]`), in the plane.
+    fn deskewed_points(
+        &mut self,
+        scan: &ScanEvent,
+        base_from_sensor: &Se2,
+    ) -> Result<Vec<Point2<f64>>, PipelineError> {
+        let planar_points = |points: &mut dyn Iterator<Item = Point3<f64>>| {
+            points.map(|p| Point2::new(p.x, p.y)).collect::<Vec<_>>()
+        };
+        let as_measured = || planar_points(&mut scan.scan.points.iter().map(|p| p.p_in_sensor));
+        let counts = &mut self.summary.deskew;
+        if !has_point_times(scan) {
+            counts.no_times += 1;
+            return Ok(as_measured());
+        }
+        let mode = self.config.deskew.motion;
+        if mode == DeskewMotion::Off {
+            counts.off += 1;
+            return Ok(as_measured());
+        }
+        let stamp = scan.scan.stamp;
+        let (lo, hi) = time_extent(scan);
+        self.knots.clear();
+        // wheel odometry: the sensor's poses at the readings inside the sweep and at its ends
+        if mode == DeskewMotion::Auto && self.config.motion.use_wheel_odometry {
+            let (a, b) = (self.odometry_track.pose_at(lo), self.odometry_track.pose_at(hi));
+            if let (Some(a), Some(b)) = (a, b) {
+                let sensor = |p: &Se2| lifted(&p.compose(base_from_sensor));
+                self.knots.push(StampedPose { t: lo, pose: sensor(&a) });
+                for (t, p) in self.odometry_track.readings_between(lo, hi) {
+                    self.knots.push(StampedPose { t, pose: sensor(&p) });
+                }
+                self.knots.push(StampedPose { t: hi, pose: sensor(&b) });
+                counts.wheel_odometry += 1;
+            }
+        }
+        if self.knots.is_empty() {
+            let Some(xi) = self.velocity else {
+                counts.no_motion += 1;
+                return Ok(as_measured());
+            };
+            let at = |t: Timestamp| lifted(&Se2::exp(&(xi * t.seconds_since(stamp))));
+            self.knots.push(StampedPose { t: lo, pose: at(lo) });
+            self.knots.push(StampedPose { t: hi, pose: at(hi) });
+            counts.constant_velocity += 1;
+        }
+        self.stages
+            .deskewer
+            .deskew(&scan.scan, stamp, &self.knots, &mut self.deskewed)
+            .map_err(|e| stage_err("deskew", stamp)(Box::new(e)))?;
+        Ok(planar_points(&mut self.deskewed.iter().copied()))
+    }
+
+    /// Records the front end's pose of a scan and updates the constant velocity: the mean
+    /// twist from the newest recorded scan at least `velocity_baseline_s` and two scans
+    /// older than this one (registration noise divided by a single scan period would feed
+    /// back through the deskew into the next registration: an oscillation that grows).
+    fn record_velocity(&mut self, stamp: Timestamp, pose: Se2) {
+        let baseline_s = self.config.deskew.velocity_baseline_s;
+        let n = self.recent_scans.len();
+        let older = (0..n.saturating_sub(1))
+            .rev()
+            .map(|i| self.recent_scans[i])
+            .find(|(t, _)| stamp.seconds_since(*t) >= baseline_s);
+        self.velocity = older.and_then(|(t, p)| {
+            let dt_s = stamp.seconds_since(t);
+            (dt_s > 0.0).then(|| p.between(&pose).log() / dt_s)
+        });
+        self.recent_scans.push_back((stamp, pose));
+        // keep what the next baseline can reach: everything younger than it, and one older
+        while self.recent_scans.len() > 2
+            && stamp.seconds_since(self.recent_scans[1].0) >= baseline_s
+        {
+            self.recent_scans.pop_front();
+        }
     }
 
     fn fallback_information(&self) -> DMatrix<f64> {
@@ -670,6 +833,9 @@ where
         if let (Some(last), Some(last_odom)) = (self.graph.last(), self.last_keyframe_odom) {
             let corrected_from_world = last.world_from_sensor.compose(&last_odom.inverse());
             self.stages.odometry.correct(&corrected_from_world);
+            for (_, p) in &mut self.recent_scans {
+                *p = corrected_from_world.compose(p);
+            }
             self.last_keyframe_odom = Some(last.world_from_sensor);
         }
         if closed {

@@ -10,7 +10,7 @@ use slam_core::stages::{OdometryUpdate, OptimizationSummary, Registration, Termi
 use slam_core::{
     Factor, FactorError, FactorGraph, GraphOptimizer, Key, KeyId, LaserOdometry, LieGroup,
     LoopCloser, LoopClosure, NoiseModel, RobustKernel, ScanEvent, Se2, Se3, SensorEvent,
-    TimedPoint, TimedScan, Timestamp, Values, WheelOdometry,
+    StampedPose, SweepDeskewer, TimedPoint, TimedScan, Timestamp, Values, WheelOdometry,
 };
 use slam_pipeline::{PoseGraphFactors, Stages};
 
@@ -28,6 +28,8 @@ pub struct FakeOdometry {
     pub guesses: Vec<Option<Se2>>,
     pub corrections: Vec<Se2>,
     pub information: f64,
+    /// The points of every scan it was given.
+    pub seen_points: Vec<Vec<Point2<f64>>>,
 }
 
 impl FakeOdometry {
@@ -40,6 +42,7 @@ impl FakeOdometry {
             guesses: Vec::new(),
             corrections: Vec::new(),
             information: 100.0,
+            seen_points: Vec::new(),
         }
     }
 }
@@ -58,6 +61,7 @@ impl LaserOdometry for FakeOdometry {
         let i = self.calls;
         self.calls += 1;
         self.guesses.push(motion_guess.copied());
+        self.seen_points.push(points.to_vec());
         let raw = *self.poses.get(i).ok_or_else(|| StubError(format!("no pose {i}")))?;
         let pose = self.frame.compose(&raw);
         let registration = (i > 0).then(|| Registration {
@@ -238,7 +242,42 @@ impl GraphOptimizer for StubOptimizer {
     }
 }
 
-pub type TestStages = Stages<FakeOdometry, FakeLoopCloser, StubOptimizer, TestFactors>;
+/// Deskews exactly, per point, by geodesic interpolation of the knots; records the knots.
+#[derive(Debug, Default)]
+pub struct ExactDeskewer {
+    pub calls: Vec<(Timestamp, Vec<StampedPose<Se3>>)>,
+}
+
+impl SweepDeskewer for ExactDeskewer {
+    type Error = StubError;
+    fn deskew(
+        &mut self,
+        scan: &TimedScan,
+        reference: Timestamp,
+        motion: &[StampedPose<Se3>],
+        out: &mut Vec<Point3<f64>>,
+    ) -> Result<(), StubError> {
+        self.calls.push((reference, motion.to_vec()));
+        let at = |t: Timestamp| -> Result<Se3, StubError> {
+            let i = motion.partition_point(|k| k.t < t);
+            let b = motion.get(i).ok_or_else(|| StubError(format!("{t} after the knots")))?;
+            if b.t == t {
+                return Ok(b.pose);
+            }
+            let a = &motion[i.checked_sub(1).ok_or_else(|| StubError(format!("{t} before")))?];
+            Ok(a.pose.interpolate(&b.pose, t.seconds_since(a.t) / b.t.seconds_since(a.t)))
+        };
+        let ref_from_fixed = at(reference)?.inverse();
+        out.clear();
+        for p in &scan.points {
+            out.push(ref_from_fixed.compose(&at(p.t)?).transform_point(&p.p_in_sensor));
+        }
+        Ok(())
+    }
+}
+
+pub type TestStages =
+    Stages<FakeOdometry, FakeLoopCloser, StubOptimizer, TestFactors, ExactDeskewer>;
 
 pub fn stages(odometry: FakeOdometry) -> TestStages {
     Stages {
@@ -246,6 +285,7 @@ pub fn stages(odometry: FakeOdometry) -> TestStages {
         loop_closer: FakeLoopCloser::default(),
         optimizer: StubOptimizer::default(),
         factors: TestFactors,
+        deskewer: ExactDeskewer::default(),
     }
 }
 
