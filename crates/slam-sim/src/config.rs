@@ -17,12 +17,17 @@ pub enum Scenario {
     Crowd,
     /// A 100 m × 12 m ring of 2.5 m wide, feature-poor corridor.
     Corridor,
+    /// The office driven fast: 1.8 m/s on the straights, corners peaking above 3 rad/s, two
+    /// in-place spins per lap (a full turn in 3 s, peaking at 4.6 rad/s), sweeps at 10 Hz and
+    /// a consumer-grade MEMS IMU ([`ImuConfig::consumer_mems`]): the case where a sweep's
+    /// skew is largest and deskew matters most.
+    Fast,
 }
 
 impl Scenario {
     /// Every scenario, in a fixed order.
-    pub const ALL: [Scenario; 4] =
-        [Scenario::Office, Scenario::Park, Scenario::Crowd, Scenario::Corridor];
+    pub const ALL: [Scenario; 5] =
+        [Scenario::Office, Scenario::Park, Scenario::Crowd, Scenario::Corridor, Scenario::Fast];
 
     /// The name used on the command line.
     pub fn name(self) -> &'static str {
@@ -31,6 +36,7 @@ impl Scenario {
             Scenario::Park => "park",
             Scenario::Crowd => "crowd",
             Scenario::Corridor => "corridor",
+            Scenario::Fast => "fast",
         }
     }
 }
@@ -120,6 +126,24 @@ impl Default for ImuConfig {
 }
 
 impl ImuConfig {
+    /// A consumer-grade MEMS IMU, noisier than the ADIS16448 of the default in every term:
+    /// white noise `3e-3 m/s²/√Hz` and `3e-4 rad/s/√Hz` (the magnitudes of the datasheets of
+    /// phone- and drone-class parts, Bosch BMI055/BMI088, InvenSense MPU-6000), bias random
+    /// walks `6e-3 m/s³/√Hz` and `4e-5 rad/s²/√Hz`, initial biases of `0.05 m/s²` and
+    /// `0.01 rad/s` (0.6°/s) per axis; 200 Hz.
+    pub fn consumer_mems() -> Self {
+        Self {
+            rate_hz: 200.0,
+            accel_noise_density: 3.0e-3,
+            gyro_noise_density: 3.0e-4,
+            accel_bias_random_walk: 6.0e-3,
+            gyro_bias_random_walk: 4.0e-5,
+            accel_bias_initial_sigma_m_s2: 0.05,
+            gyro_bias_initial_sigma_rad_s: 0.01,
+            gravity_m_s2: 9.81,
+        }
+    }
+
     /// The same rate with every noise, random walk and initial bias set to zero.
     pub fn noise_free(self) -> Self {
         Self {
@@ -223,14 +247,22 @@ pub struct SimConfig {
 }
 
 impl SimConfig {
-    /// The defaults: 600 s (10 minutes) and the sensors' default models.
+    /// The defaults: 600 s (10 minutes) and the sensors' default models, except for
+    /// [`Scenario::Fast`]: sweeps at 10 Hz and [`ImuConfig::consumer_mems`].
     pub fn new(scenario: Scenario, seed: u64) -> Self {
+        let (lidar, imu) = match scenario {
+            Scenario::Fast => (
+                LidarConfig { rate_hz: 10.0, ..LidarConfig::default() },
+                ImuConfig::consumer_mems(),
+            ),
+            _ => (LidarConfig::default(), ImuConfig::default()),
+        };
         Self {
             scenario,
             seed,
             duration_s: 600.0,
-            lidar: LidarConfig::default(),
-            imu: ImuConfig::default(),
+            lidar,
+            imu,
             odometry: OdometryConfig::default(),
             detector: DetectorConfig::default(),
         }

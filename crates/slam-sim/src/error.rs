@@ -6,7 +6,7 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
     /// The scenario name is not one of the known scenarios.
-    #[error("unknown scenario `{name}`: use one of office, park, crowd, corridor")]
+    #[error("unknown scenario `{name}`: use one of office, park, crowd, corridor, fast")]
     UnknownScenario {
         /// The name given.
         name: String,

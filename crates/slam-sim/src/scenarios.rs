@@ -4,7 +4,7 @@ use nalgebra::{Point2, Vector2};
 
 use crate::config::Scenario;
 use crate::noise::{self, STREAM_WORLD};
-use crate::route::Route;
+use crate::route::{Route, Stop};
 use crate::world::{Agent, AgentKind, Landmark, LandmarkKind, Segment, SegmentKind, World};
 
 /// Nominal speed on straight legs (m/s); with the corner blend the peak is below 1.5 m/s.
@@ -99,6 +99,23 @@ fn office_route() -> Route {
         (1.5, 15.0),
     ];
     Route::new(w.iter().map(|&(x, y)| p(x, y)).collect(), SPEED_M_S, BLEND_HALF_S)
+}
+
+/// The fast route: the office's figure-of-eight at 1.8 m/s with corner blends of ±1.4 s
+/// (a right-angle corner peaks at `4.375/1.4 = 3.1 rad/s`), and an in-place spin on the first
+/// leg (counter-clockwise) and on the fourth (clockwise): one turn in 3 s after a 1 s
+/// braking ramp.
+fn fast_route() -> Route {
+    let office = office_route();
+    let route = Route::new(office.waypoints().to_vec(), 1.8, 1.4);
+    // route times: leg 0 is (1.5, 1.5) → (20, 1.5), 18.5 m; leg 3 (38.5, 15) → (38.5, 28.5)
+    let leg = |metres: f64| metres / 1.8;
+    let spin = |route_s, spin_rad| Stop { route_s, ramp_s: 1.0, spin_s: 3.0, spin_rad };
+    let (l0, l1, l2) = (leg(18.5), leg(13.5), leg(18.5));
+    route.with_stops(vec![
+        spin(0.5 * l0, core::f64::consts::TAU),
+        spin(l0 + l1 + l2 + 0.5 * leg(13.5), -core::f64::consts::TAU),
+    ])
 }
 
 /// The free corridor rectangles of the office (where agents walk).
@@ -221,5 +238,6 @@ pub(crate) fn build(scenario: Scenario, seed: u64) -> (World, Route) {
             (park_world(seed, &route), route)
         }
         Scenario::Corridor => (corridor_world(), corridor_route()),
+        Scenario::Fast => (office_world(), fast_route()),
     }
 }

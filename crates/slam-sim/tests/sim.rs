@@ -22,7 +22,8 @@ fn every_return_lies_on_the_surface_it_hit_and_culling_loses_nothing() {
     for scenario in Scenario::ALL {
         let s = sim(scenario, 7, 30.0);
         let mut hits = 0;
-        for index in [0, 13, 101, 377, 599] {
+        // the same moments of the run whatever the sweep rate (600 sweeps at 20 Hz)
+        for index in [0, 13, 101, 377, 599].map(|i| i * s.n_sweeps() / 600) {
             let sweep = s.sweep(index).expect("sweep exists");
             for b in &sweep.beams {
                 let (o, d) = beam_ray(&s, b.t, b.bearing_rad);
@@ -168,9 +169,54 @@ fn moving_labels_are_right() {
 fn routes_are_fast_enough_for_distortion_to_matter_but_within_limits() {
     for scenario in Scenario::ALL {
         let (v, w) = sim(scenario, 0, 1.0).route().speed_and_yaw_rate_bounds();
-        assert!(v <= 1.5 && v > 1.0, "{scenario}: peak speed {v}");
-        assert!(w <= 2.0 && w > 1.0, "{scenario}: peak yaw rate {w}");
+        if scenario == Scenario::Fast {
+            assert!(v <= 2.2 && v >= 1.5, "{scenario}: peak speed {v}");
+            assert!(w <= 5.0 && w >= 2.5, "{scenario}: peak yaw rate {w}");
+        } else {
+            assert!(v <= 1.5 && v > 1.0, "{scenario}: peak speed {v}");
+            assert!(w <= 2.0 && w > 1.0, "{scenario}: peak yaw rate {w}");
+        }
     }
+}
+
+#[test]
+fn the_fast_route_spins_in_place_and_its_noise_free_imu_is_the_truth() {
+    let mut config = SimConfig { duration_s: 40.0, ..SimConfig::new(Scenario::Fast, 1) };
+    assert_eq!(config.lidar.rate_hz, 10.0);
+    assert!(
+        config.imu.gyro_noise_density > SimConfig::new(Scenario::Office, 1).imu.gyro_noise_density
+    );
+    config.imu = config.imu.noise_free();
+    let s = Simulation::new(config).expect("valid");
+    let route = s.route();
+    // the first stop: at rest on the first leg while the heading makes a full turn
+    let stop = route.stops()[0];
+    let (mut turned, mut max_rate, mut max_speed) = (0.0, 0.0_f64, 0.0_f64);
+    // no stop before it: the braking starts at route_s − ramp/2, the spin a ramp later
+    let start = stop.route_s + 0.5 * stop.ramp_s;
+    let steps = 3000;
+    for k in 0..steps {
+        let t = |k: usize| {
+            Timestamp::from_nanos(((start + stop.spin_s * k as f64 / steps as f64) * 1e9) as i64)
+        };
+        let (a, b) = (route.state_at(t(k)), route.state_at(t(k + 1)));
+        turned += b.world_from_body.angle_rad()
+            - a.world_from_body.angle_rad()
+            - std::f64::consts::TAU
+                * ((b.world_from_body.angle_rad() - a.world_from_body.angle_rad())
+                    / std::f64::consts::TAU)
+                    .round();
+        max_rate = max_rate.max(a.yaw_rate_rad_s.abs());
+        max_speed = max_speed.max(a.speed_m_s());
+    }
+    assert!((turned - stop.spin_rad).abs() < 1e-3, "turned {turned} rad");
+    assert!(max_speed < 1e-9, "moving at {max_speed} m/s during the spin");
+    assert!(max_rate > 4.0, "spin rate {max_rate}");
+    let (f1, w1) = imu_fd_error(&s, 2_000_000);
+    let (f2, w2) = imu_fd_error(&s, 1_000_000);
+    assert!(f2 < 1e-3 && w2 < 1e-3, "errors {f2:e} {w2:e}");
+    assert!(f1 / f2 > 3.0 && f1 / f2 < 5.0, "accel ratio {}", f1 / f2);
+    assert!(w1 / w2 > 3.0 && w1 / w2 < 5.0, "gyro ratio {}", w1 / w2);
 }
 
 #[test]
