@@ -258,6 +258,20 @@ vector_prior_jacobian!(Vector2<f64>);
 vector_prior_jacobian!(Vector3<f64>);
 vector_prior_jacobian!(slam_core::ImuBias);
 
+/// The navigation state's chart is component-wise (GTSAM's `NavState::localCoordinates`):
+/// `r = [Log(R_Zᵀ R); R_Zᵀ(p − p_Z); R_Zᵀ(v − v_Z)]` and `X ⊕ δ = (R Exp δθ, p + R δp, v + R δv)`,
+/// so `∂r/∂δ = diag(J_r⁻¹(r_θ), R_Zᵀ R, R_Zᵀ R)` with `R_Zᵀ R = Exp(r_θ)`: a function of `r`.
+impl PriorJacobian for slam_core::NavState {
+    fn prior_jacobian(r: &[f64], out: &mut DMatrixViewMut<'_, f64>) {
+        let phi = Vector3::new(r[0], r[1], r[2]);
+        let rot = *slam_core::So3::exp(&phi).matrix();
+        out.fill(0.0);
+        out.fixed_view_mut::<3, 3>(0, 0).copy_from(&slam_core::So3::right_jacobian_inverse(&phi));
+        out.fixed_view_mut::<3, 3>(3, 3).copy_from(&rot);
+        out.fixed_view_mut::<3, 3>(6, 6).copy_from(&rot);
+    }
+}
+
 impl<V: PriorJacobian> Factor for PriorFactor<V> {
     fn keys(&self) -> &[KeyId] {
         &self.keys
@@ -278,6 +292,103 @@ impl<V: PriorJacobian> Factor for PriorFactor<V> {
         residual.copy_from_slice(r);
         if let Some(j) = jacobians {
             V::prior_jacobian(r, &mut j[0]);
+        }
+        Ok(())
+    }
+    fn noise_model(&self) -> &NoiseModel {
+        &self.noise
+    }
+    fn robust_kernel(&self) -> RobustKernel {
+        self.kernel
+    }
+}
+
+/// Ties a 3-D navigation state to a planar pose: `r = Log((L(X) · C)⁻¹ · P)`, with `X` the
+/// planar pose (`Se2`), `L` its lift to SE(3) (`z = 0`, a rotation about `z`; a group
+/// homomorphism, so `L(Exp ξ) = Exp(E ξ)` with `E [v_x, v_y, ω] = [0, 0, ω; v_x, v_y, 0]`),
+/// `C` a fixed offset (`planar_frame_from_body`, for example the lifted `sensor_from_base` when
+/// `X` is a sensor pose and the state the base's) and `P = (R, p)` the state's pose. `r` is in
+/// SE(3)'s tangent order `[rotation; translation]`: its roll, pitch and `z` components say how
+/// far the state leaves the plane, its yaw and `x, y` how far it is from the planar pose, and
+/// the noise model weighs each (a planar robot: tight on all six).
+///
+/// Jacobians with right perturbations (the state's component-wise chart agrees with SE(3)'s
+/// to first order on the pose, and its velocity does not enter): `∂r/∂δ_state = [J_r⁻¹(r), 0]`,
+/// `∂r/∂ξ_X = −J_l⁻¹(r) · Ad(C⁻¹) · E`.
+#[derive(Clone, Debug)]
+pub struct PlanarTieFactor {
+    keys: [KeyId; 2],
+    offset: slam_core::Se3,
+    offset_inverse_adjoint_e: SMatrix<f64, 6, 3>,
+    noise: NoiseModel,
+    kernel: RobustKernel,
+}
+
+impl PlanarTieFactor {
+    /// Ties `state` to `planar` through `planar_frame_from_body` (`C`); the noise model must
+    /// be 6-dimensional (`[roll, pitch, yaw, x, y, z]`).
+    pub fn new(
+        planar: Key<Se2>,
+        state: Key<slam_core::NavState>,
+        planar_frame_from_body: slam_core::Se3,
+        noise: NoiseModel,
+    ) -> Result<Self, FactorError> {
+        check_dim(&noise, 6)?;
+        let mut e = SMatrix::<f64, 6, 3>::zeros();
+        e[(2, 2)] = 1.0;
+        e[(3, 0)] = 1.0;
+        e[(4, 1)] = 1.0;
+        let offset_inverse_adjoint_e = planar_frame_from_body.inverse().adjoint() * e;
+        Ok(Self {
+            keys: [planar.id(), state.id()],
+            offset: planar_frame_from_body,
+            offset_inverse_adjoint_e,
+            noise,
+            kernel: RobustKernel::none(),
+        })
+    }
+    /// The same factor with a robust kernel.
+    pub fn with_kernel(mut self, kernel: RobustKernel) -> Self {
+        self.kernel = kernel;
+        self
+    }
+}
+
+/// `L(X)`: a planar pose as a 3-D one.
+fn lift(x: &Se2) -> slam_core::Se3 {
+    let t = x.translation();
+    slam_core::Se3::new(
+        slam_core::So3::exp(&Vector3::new(0.0, 0.0, x.angle_rad())),
+        Vector3::new(t.x, t.y, 0.0),
+    )
+}
+
+impl Factor for PlanarTieFactor {
+    fn keys(&self) -> &[KeyId] {
+        &self.keys
+    }
+    fn residual_dim(&self) -> usize {
+        6
+    }
+    fn evaluate(
+        &self,
+        values: &Values,
+        mut residual: DVectorViewMut<'_, f64>,
+        jacobians: Option<&mut [DMatrixViewMut<'_, f64>]>,
+    ) -> Result<(), FactorError> {
+        use slam_core::Se3;
+        let x = values.get(Key::<Se2>::from_id(self.keys[0]))?;
+        let state = values.get(Key::<slam_core::NavState>::from_id(self.keys[1]))?;
+        let frame = lift(x).compose(&self.offset);
+        let r = frame.between(&state.pose()).log();
+        residual.copy_from(&r);
+        if let Some(j) = jacobians {
+            j[0].copy_from(
+                &(-<Se3 as LieGroup<6>>::left_jacobian_inverse(&r) * self.offset_inverse_adjoint_e),
+            );
+            j[1].fill(0.0);
+            j[1].fixed_view_mut::<6, 6>(0, 0)
+                .copy_from(&<Se3 as LieGroup<6>>::right_jacobian_inverse(&r));
         }
         Ok(())
     }

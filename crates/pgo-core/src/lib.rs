@@ -13,8 +13,8 @@ pub mod solver;
 
 pub use error::PgoError;
 pub use factors::{
-    BetweenFactor, PointObservationFactor, PriorFactor, QuaternionErrorBetweenFactor,
-    RangeBearingFactor,
+    BetweenFactor, PlanarTieFactor, PointObservationFactor, PriorFactor,
+    QuaternionErrorBetweenFactor, RangeBearingFactor,
 };
 pub use problem::{Problem, Se3EdgeError};
 pub use solver::{

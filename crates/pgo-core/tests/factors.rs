@@ -3,12 +3,12 @@
 
 use nalgebra::{DMatrix, Vector2, Vector3};
 use pgo_core::{
-    BetweenFactor, PointObservationFactor, PriorFactor, QuaternionErrorBetweenFactor,
-    RangeBearingFactor,
+    BetweenFactor, PlanarTieFactor, PointObservationFactor, PriorFactor,
+    QuaternionErrorBetweenFactor, RangeBearingFactor,
 };
 use proptest::prelude::*;
 use slam_core::graph::{Key, NoiseModel, Values};
-use slam_core::{LieGroup, Se2, Se3};
+use slam_core::{LieGroup, NavState, Se2, Se3, So3};
 use slam_testkit::check_factor_jacobians;
 use slam_testkit::strategies as st;
 
@@ -72,6 +72,32 @@ proptest! {
         check_factor_jacobians(&PriorFactor::new(k3, a, info(6)).unwrap(), &v, 1e-6, 1e-6).map_err(TestCaseError::fail)?;
         check_factor_jacobians(&PriorFactor::new(k2, b, info(3)).unwrap(), &v, 1e-6, 1e-6).map_err(TestCaseError::fail)?;
         check_factor_jacobians(&PriorFactor::new(kp, Vector2::new(1.0, 2.0), info(2)).unwrap(), &v, 1e-6, 1e-6).map_err(TestCaseError::fail)?;
+    }
+
+    #[test]
+    fn navstate_prior(a in st::navstate(5.0, 3.0), delta in st::nav_tangent(1.0)) {
+        let k = Key::<NavState>::new(b'n', 0);
+        let mut v = Values::new();
+        v.insert(k, a.retract(&(delta * 0.5))).unwrap();
+        check_factor_jacobians(&PriorFactor::new(k, a, info(9)).unwrap(), &v, 1e-6, 1e-6).map_err(TestCaseError::fail)?;
+    }
+
+    #[test]
+    fn planar_tie(x in st::se2(5.0), offset in st::se3(0.5), velocity in st::vector3(3.0), lift in st::twist3(0.3)) {
+        // states near the planar pose (through the offset) and far from it (up to 2.6 rad,
+        // short of the log's cut at π)
+        let (kx, ks) = (Key::<Se2>::new(b'x', 0), Key::<NavState>::new(b'n', 0));
+        let t = x.translation();
+        let planar = Se3::new(So3::exp(&Vector3::new(0.0, 0.0, x.angle_rad())), Vector3::new(t.x, t.y, 0.0));
+        let angle = lift.fixed_rows::<3>(0).norm();
+        for max_angle in [0.3, 2.6] {
+            let pose = planar.compose(&offset).compose(&Se3::exp(&(lift * (max_angle / angle.max(max_angle)))));
+            let mut v = Values::new();
+            v.insert(kx, x).unwrap();
+            v.insert(ks, NavState::new(*pose.rotation(), *pose.translation(), velocity)).unwrap();
+            let f = PlanarTieFactor::new(kx, ks, offset, info(6)).unwrap();
+            check_factor_jacobians(&f, &v, 1e-6, 1e-6).map_err(TestCaseError::fail)?;
+        }
     }
 
     #[test]
