@@ -93,6 +93,17 @@ fn noise_free_imu_is_specific_force_and_body_rate_to_second_order() {
 }
 
 #[test]
+fn the_lazy_imu_stream_is_the_collected_one() {
+    let s = sim(Scenario::Fast, 3, 5.0);
+    let imu = s.imu();
+    let stream: Vec<_> = s.imu_stream().collect();
+    assert_eq!(stream.len(), imu.samples.len());
+    for (k, r) in stream.iter().enumerate() {
+        assert_eq!((r.sample, r.state, r.bias), (imu.samples[k], imu.states[k], imu.biases[k]));
+    }
+}
+
+#[test]
 fn noisy_imu_differs_from_the_truth_by_bias_and_noise() {
     let s = sim(Scenario::Office, 2, 10.0);
     let imu = s.imu();
@@ -170,8 +181,8 @@ fn routes_are_fast_enough_for_distortion_to_matter_but_within_limits() {
     for scenario in Scenario::ALL {
         let (v, w) = sim(scenario, 0, 1.0).route().speed_and_yaw_rate_bounds();
         if scenario == Scenario::Fast {
-            assert!(v <= 2.2 && v >= 1.5, "{scenario}: peak speed {v}");
-            assert!(w <= 5.0 && w >= 2.5, "{scenario}: peak yaw rate {w}");
+            assert!((1.5..=2.2).contains(&v), "{scenario}: peak speed {v}");
+            assert!((2.5..=5.0).contains(&w), "{scenario}: peak yaw rate {w}");
         } else {
             assert!(v <= 1.5 && v > 1.0, "{scenario}: peak speed {v}");
             assert!(w <= 2.0 && w > 1.0, "{scenario}: peak yaw rate {w}");
