@@ -43,7 +43,12 @@ fn main() -> ExitCode {
         }
         Err(e) => {
             eprintln!("slam {}: error: {e:#}", cli.command.name());
-            ExitCode::FAILURE
+            // a variant the data cannot run (architecture.md §7's contract: exit code 2)
+            if e.downcast_ref::<run::MissingStream>().is_some() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::FAILURE
+            }
         }
     }
 }

@@ -195,8 +195,8 @@ fn se3_of(p: &Se2) -> Se3 {
     Se3::new(So3::exp(&Vector3::new(0.0, 0.0, p.angle_rad())), Vector3::new(t.x, t.y, 0.0))
 }
 
-/// A built-in scenario `sim:NAME[:SECONDS]`: the scans (sensor = body) and the wheel odometry
-/// of slam-sim, merged into one stream, and the true body poses at the scan stamps.
+/// A built-in scenario `sim:NAME[:SECONDS]`: the scans (sensor = body), the wheel odometry and
+/// the IMU of slam-sim, merged into one stream, and the true body poses at the scan stamps.
 fn simulated(spec: &str) -> Result<Source> {
     let mut parts = spec.splitn(2, ':');
     let name = parts.next().unwrap_or_default();
@@ -214,9 +214,9 @@ fn simulated(spec: &str) -> Result<Source> {
     Ok(Source::Sim { name: scenario.name().to_owned(), sim: Box::new(sim) })
 }
 
-/// The simulation's scans (sensor = body) and wheel odometry merged into one stream, each scan
-/// simulated when the stream reaches it; the true body pose at each scan's stamp is pushed
-/// into `truth`.
+/// The simulation's scans (sensor = body), wheel odometry and IMU samples merged into one
+/// stream, each scan and IMU sample simulated when the stream reaches it; the true body pose at
+/// each scan's stamp is pushed into `truth`.
 fn simulated_events<'a>(
     sim: &'a slam_sim::Simulation,
     truth: &'a std::cell::RefCell<Vec<StampedPose<Se3>>>,
@@ -240,7 +240,8 @@ fn simulated_events<'a>(
     }));
     let odometry: Stream<'a> =
         Box::new(sim.odometry().into_iter().map(|r| Ok(SensorEvent::Odometry(r.odometry))));
-    merge_streams([scans, odometry])
+    let imu: Stream<'a> = Box::new(sim.imu_stream().map(|r| Ok(SensorEvent::Imu(r.sample))));
+    merge_streams([scans, odometry, imu])
 }
 
 fn source(dataset: &str) -> Result<Source> {
@@ -258,6 +259,52 @@ fn source(dataset: &str) -> Result<Source> {
         );
     }
     Ok(Source::Carmen(path))
+}
+
+/// A variant the dataset cannot run: it lacks a stream the variant needs (`slam run` exits 2).
+#[derive(Debug)]
+pub(crate) struct MissingStream {
+    /// The dataset as given.
+    pub dataset: String,
+    /// The variant.
+    pub variant: &'static str,
+    /// The missing stream.
+    pub stream: &'static str,
+    /// Why the dataset has none.
+    pub why: &'static str,
+}
+
+impl std::fmt::Display for MissingStream {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{}: the variant {} needs {}, and this dataset has none ({}); run lloa or lloa-pgo \
+             on it, or give a dataset with that stream",
+            self.dataset, self.variant, self.stream, self.why
+        )
+    }
+}
+
+impl std::error::Error for MissingStream {}
+
+/// Refuses a variant that needs a stream the source cannot give, before anything runs.
+fn check_streams(dataset: &str, source: &Source, variant: Variant) -> Result<()> {
+    if !variant.switches().imu_preintegration {
+        return Ok(());
+    }
+    let why = match source {
+        Source::Sim { .. } => return Ok(()),
+        Source::Carmen(_) => "CARMEN logs carry no IMU messages",
+        Source::Folder(path) if !path.join("imu.csv").is_file() => "the folder has no imu.csv",
+        Source::Folder(_) => return Ok(()),
+    };
+    Err(MissingStream {
+        dataset: dataset.to_owned(),
+        variant: variant.name(),
+        stream: "an IMU stream",
+        why,
+    }
+    .into())
 }
 
 fn variant_of(v: RunVariant) -> Variant {
@@ -305,6 +352,7 @@ fn progress_bar(total_s: Option<f64>) -> indicatif::ProgressBar {
 pub(crate) fn run(args: &RunArgs) -> Result<Value> {
     let config = load_config(args)?;
     let source = source(&args.dataset)?;
+    check_streams(&args.dataset, &source, config.pipeline.variant)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let stages = Stages {

@@ -67,6 +67,18 @@ fn bad_datasets_and_configs_are_errors_naming_them() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    // An IMU variant on a log without IMU stops at once, exit code 2, naming the dataset and
+    // the missing stream (a tiny CARMEN log: two laser lines).
+    let log = out_dir("slam-run-no-imu.clf");
+    let laser = |t: f64| format!("FLASER 3 1.0 1.0 1.0 0 0 0 0 0 0 {t} host {t}\n");
+    std::fs::write(&log, format!("{}{}", laser(1.0), laser(1.2))).expect("write");
+    let log = log.to_str().expect("utf-8");
+    for variant in ["lloa-imupi-pgo", "lloa-imupi-pgo-cbmember"] {
+        let out = slam(&["run", log, "--variant", variant, "--out", d], "1");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{stderr}");
+        assert!(stderr.contains(log) && stderr.contains("IMU stream"), "{stderr}");
+    }
     // A variant whose stages are not wired yet is refused with a clear message.
     let out = slam(&["run", "sim:office:1", "--variant", "lloa-imupi-pgo", "--out", d], "1");
     assert!(!out.status.success());

@@ -18,8 +18,8 @@ pub use config::{DetectorConfig, ImuConfig, LidarConfig, OdometryConfig, Scenari
 pub use error::SimError;
 pub use lidar::{Beam, Return, Sweep};
 pub use output::Summary;
-pub use route::{RobotState, Route};
-pub use sensors::{DetectionRecord, ImuData, OdometryRecord, ideal_imu};
+pub use route::{RobotState, Route, Stop};
+pub use sensors::{DetectionRecord, ImuData, ImuRecord, ImuStream, OdometryRecord, ideal_imu};
 pub use world::{Agent, AgentKind, Hit, Landmark, LandmarkKind, Segment, SegmentKind, World};
 
 /// A configured simulation: the world, the route and the sensor models. Every stream is a pure
@@ -82,6 +82,16 @@ impl Simulation {
     /// The IMU stream and its truth.
     pub fn imu(&self) -> ImuData {
         sensors::simulate_imu(&self.route, &self.config.imu, self.config.seed, self.n_imu_samples())
+    }
+    /// The IMU stream and its truth, simulated sample by sample as it is consumed (the same
+    /// samples as [`Simulation::imu`]).
+    pub fn imu_stream(&self) -> sensors::ImuStream<'_> {
+        sensors::ImuStream::new(
+            &self.route,
+            &self.config.imu,
+            self.config.seed,
+            self.n_imu_samples(),
+        )
     }
     /// The odometry stream and its truth.
     pub fn odometry(&self) -> Vec<OdometryRecord> {

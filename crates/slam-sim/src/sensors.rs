@@ -43,39 +43,87 @@ pub struct ImuData {
     pub biases: Vec<ImuBias>,
 }
 
-/// Simulates the IMU over `n` samples. White noise of density `σ` has standard deviation
-/// `σ·√rate` per sample; the bias walks by `σ_b·√dt` per sample.
+/// One IMU sample with the truth behind it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ImuRecord {
+    /// The reading: ideal + bias + white noise.
+    pub sample: ImuSample,
+    /// The robot's true state at the sample's time.
+    pub state: RobotState,
+    /// The true bias at the sample's time.
+    pub bias: ImuBias,
+}
+
+/// The IMU stream, simulated sample by sample as it is consumed (a long run holds one
+/// sample's state). White noise of density `σ` has standard deviation `σ·√rate` per sample;
+/// the bias walks by `σ_b·√dt` per sample.
+#[derive(Clone, Debug)]
+pub struct ImuStream<'a> {
+    route: &'a Route,
+    cfg: ImuConfig,
+    rng: rand_chacha::ChaCha8Rng,
+    bias: ImuBias,
+    k: usize,
+    n: usize,
+}
+
+fn draw3(rng: &mut rand_chacha::ChaCha8Rng, sigma: f64) -> Vector3<f64> {
+    let v = Vector3::new(noise::gaussian(rng), noise::gaussian(rng), noise::gaussian(rng));
+    v * sigma
+}
+
+impl<'a> ImuStream<'a> {
+    pub(crate) fn new(route: &'a Route, cfg: &ImuConfig, seed: u64, n: usize) -> Self {
+        let mut rng = noise::stream(seed, STREAM_IMU);
+        let bias = ImuBias::new(
+            draw3(&mut rng, cfg.accel_bias_initial_sigma_m_s2),
+            draw3(&mut rng, cfg.gyro_bias_initial_sigma_rad_s),
+        );
+        Self { route, cfg: *cfg, rng, bias, k: 0, n }
+    }
+}
+
+impl Iterator for ImuStream<'_> {
+    type Item = ImuRecord;
+    fn next(&mut self) -> Option<ImuRecord> {
+        if self.k >= self.n {
+            return None;
+        }
+        let cfg = &self.cfg;
+        let dt = 1.0 / cfg.rate_hz;
+        let (sa, sg) = (cfg.accel_noise_density / dt.sqrt(), cfg.gyro_noise_density / dt.sqrt());
+        let (wa, wg) =
+            (cfg.accel_bias_random_walk * dt.sqrt(), cfg.gyro_bias_random_walk * dt.sqrt());
+        let t = sample_time(self.k, cfg.rate_hz);
+        let state = self.route.state_at(t);
+        let (f, w) = ideal_imu(&state, cfg.gravity_m_s2);
+        let bias = self.bias;
+        let accel_m_s2 = f + bias.accel_m_s2 + draw3(&mut self.rng, sa);
+        let gyro_rad_s = w + bias.gyro_rad_s + draw3(&mut self.rng, sg);
+        self.bias = ImuBias::new(
+            bias.accel_m_s2 + draw3(&mut self.rng, wa),
+            bias.gyro_rad_s + draw3(&mut self.rng, wg),
+        );
+        self.k += 1;
+        Some(ImuRecord { sample: ImuSample { t, accel_m_s2, gyro_rad_s }, state, bias })
+    }
+    fn size_hint(&self) -> (usize, Option<usize>) {
+        let left = self.n - self.k;
+        (left, Some(left))
+    }
+}
+
+/// Simulates the IMU over `n` samples, collected ([`ImuStream`]'s draws).
 pub(crate) fn simulate_imu(route: &Route, cfg: &ImuConfig, seed: u64, n: usize) -> ImuData {
-    let mut rng = noise::stream(seed, STREAM_IMU);
-    let dt = 1.0 / cfg.rate_hz;
-    let draw3 = |rng: &mut _, sigma: f64| {
-        let v = Vector3::new(noise::gaussian(rng), noise::gaussian(rng), noise::gaussian(rng));
-        v * sigma
-    };
-    let mut bias = ImuBias::new(
-        draw3(&mut rng, cfg.accel_bias_initial_sigma_m_s2),
-        draw3(&mut rng, cfg.gyro_bias_initial_sigma_rad_s),
-    );
-    let (sa, sg) = (cfg.accel_noise_density / dt.sqrt(), cfg.gyro_noise_density / dt.sqrt());
-    let (wa, wg) = (cfg.accel_bias_random_walk * dt.sqrt(), cfg.gyro_bias_random_walk * dt.sqrt());
     let mut data = ImuData {
         samples: Vec::with_capacity(n),
         states: Vec::with_capacity(n),
         biases: Vec::with_capacity(n),
     };
-    for k in 0..n {
-        let t = sample_time(k, cfg.rate_hz);
-        let state = route.state_at(t);
-        let (f, w) = ideal_imu(&state, cfg.gravity_m_s2);
-        let accel_m_s2 = f + bias.accel_m_s2 + draw3(&mut rng, sa);
-        let gyro_rad_s = w + bias.gyro_rad_s + draw3(&mut rng, sg);
-        data.samples.push(ImuSample { t, accel_m_s2, gyro_rad_s });
-        data.states.push(state);
-        data.biases.push(bias);
-        bias = ImuBias::new(
-            bias.accel_m_s2 + draw3(&mut rng, wa),
-            bias.gyro_rad_s + draw3(&mut rng, wg),
-        );
+    for r in ImuStream::new(route, cfg, seed, n) {
+        data.samples.push(r.sample);
+        data.states.push(r.state);
+        data.biases.push(r.bias);
     }
     data
 }
