@@ -43,8 +43,13 @@ fn main() -> ExitCode {
         }
         Err(e) => {
             eprintln!("slam {}: error: {e:#}", cli.command.name());
-            // a variant the data cannot run (architecture.md §7's contract: exit code 2)
-            if e.downcast_ref::<run::MissingStream>().is_some() {
+            // a variant the data cannot run, or whose stages are not built yet (architecture.md
+            // §7's contract: exit code 2)
+            let not_built = matches!(
+                e.downcast_ref::<slam_pipeline::PipelineError>(),
+                Some(slam_pipeline::PipelineError::StageNotWired { .. })
+            );
+            if not_built || e.downcast_ref::<run::MissingStream>().is_some() {
                 ExitCode::from(2)
             } else {
                 ExitCode::FAILURE

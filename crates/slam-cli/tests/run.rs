@@ -81,6 +81,6 @@ fn bad_datasets_and_configs_are_errors_naming_them() {
     }
     // A variant whose stages are not wired yet is refused with a clear message.
     let out = slam(&["run", "sim:office:1", "--variant", "lloa-imupi-pgo", "--out", d], "1");
-    assert!(!out.status.success());
+    assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("IMU"));
 }
