@@ -10,6 +10,7 @@ pub mod motion;
 mod panel;
 pub mod params;
 pub mod preintegrated;
+pub mod stage;
 mod step;
 
 pub use combined::PreintegratedCombinedImu;
@@ -19,4 +20,5 @@ pub use interval::validate_samples;
 pub use motion::ImuMotion;
 pub use params::{CombinedParams, ErrorMode, PreintegrationParams};
 pub use preintegrated::{BiasJacobians, Delta, MeanPreintegration, PreintegratedImu};
+pub use stage::CombinedImuStage;
 pub use step::Scheme;

@@ -20,8 +20,9 @@ pub use sensor::{
     Detection, ImuBias, ImuSample, Measurement, TimedPoint, TimedScan, WheelOdometry,
 };
 pub use stages::{
-    GraphOptimizer, LaserOdometry, LoopCloser, LoopClosure, MotionModel, MultiTargetFilter,
-    OdometryUpdate, Preintegrator, RelativeUncertainty, ScanRegistration, SweepDeskewer,
+    GraphOptimizer, ImuFactorKeys, InertialFactors, LaserOdometry, LoopCloser, LoopClosure,
+    MotionModel, MultiTargetFilter, OdometryUpdate, Preintegrator, RelativeUncertainty,
+    ScanRegistration, SweepDeskewer,
 };
 pub use time::{TimeDelta, Timestamp};
 pub use trajectory::{StampedPose, Trajectory};

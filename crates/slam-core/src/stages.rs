@@ -8,7 +8,7 @@
 
 use nalgebra::{DMatrix, Point3};
 
-use crate::graph::{FactorGraph, KeyId, Values};
+use crate::graph::{Factor, FactorGraph, Key, KeyId, Values};
 use crate::lie::{NavState, Se3};
 use crate::sensor::TimedScan;
 use crate::sensor::{ImuBias, ImuSample};
@@ -71,6 +71,55 @@ pub trait Preintegrator {
     /// The state at the end of the interval predicted from `state_i` at its start, with the
     /// bias `bias_i` (first-order bias correction from the integration bias).
     fn predict(&self, state_i: &NavState, bias_i: &ImuBias) -> NavState;
+}
+
+/// The keys an IMU factor between two keyframes links.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ImuFactorKeys {
+    /// The earlier keyframe's navigation state.
+    pub nav_i: Key<NavState>,
+    /// The later keyframe's navigation state.
+    pub nav_j: Key<NavState>,
+    /// The earlier keyframe's bias.
+    pub bias_i: Key<ImuBias>,
+    /// The later keyframe's bias.
+    pub bias_j: Key<ImuBias>,
+}
+
+/// The IMU stage of a pipeline (the paper's IMU-PI), so that the pipeline builds IMU factors and
+/// IMU-propagated motion without naming the crate that computes them.
+///
+/// **Contract.** Samples are in time order, each held from its own time until the next one's
+/// (the straddling samples of an interval are split at its ends); they must cover the interval.
+/// States are the body's (the IMU's mounting on it is the implementation's configuration) in a
+/// gravity-aligned world frame.
+pub trait InertialFactors {
+    /// Why an interval could not be integrated (samples not covering it, non-finite values...).
+    type Error: StageError;
+    /// The factor between two keyframes from the samples over `[start, end]`, pre-integrated
+    /// with the bias estimate `bias_i` (the bias random walk included, on `keys.bias_i` and
+    /// `keys.bias_j`), and the state at `end` it predicts from `state_i`.
+    fn between(
+        &mut self,
+        samples: &[ImuSample],
+        start: Timestamp,
+        end: Timestamp,
+        state_i: &NavState,
+        bias_i: &ImuBias,
+        keys: ImuFactorKeys,
+    ) -> Result<(Box<dyn Factor>, NavState), Self::Error>;
+    /// The body's poses (in the world frame of `state`) at `start`, at every sample strictly
+    /// inside `(start, end)` and at `end`, propagated from `state` at `start` with `bias`:
+    /// knots for a [`SweepDeskewer`] (after composing the sensor's mounting). `out` is cleared.
+    fn propagate(
+        &mut self,
+        samples: &[ImuSample],
+        start: Timestamp,
+        end: Timestamp,
+        state: &NavState,
+        bias: &ImuBias,
+        out: &mut Vec<StampedPose<Se3>>,
+    ) -> Result<(), Self::Error>;
 }
 
 /// The result of registering a source scan to a target.
