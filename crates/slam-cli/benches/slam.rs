@@ -1,8 +1,9 @@
 //! `cargo xtask bench slam`: wall time and real-time factor of `slam run` (variant lloa-pgo,
-//! default configuration) on every shared log: `$SLAM_DATA/carmen/intel.clf.bz2` and
-//! `aces.clf.bz2`. One measurement run; with `--json` the last stdout line is one JSON object
+//! default configuration) on every shared log, `$SLAM_DATA/carmen/intel.clf.bz2` and
+//! `aces.clf.bz2`, and on the built-in scenarios `sim:office` and `sim:fast` (120 s each, their
+//! sweeps deskewed). One measurement run; with `--json` the last stdout line is one JSON object
 //! `{"logs": [{log, duration_s, wall_s, realtime_factor, keyframes, loop_closures,
-//! scan_time_ms: {p50, p99, max}}]}` (xtask
+//! scan_time_ms: {p50, p99, max}, ate_rmse_m, deskew}]}` (`ate_rmse_m` null without truth; xtask
 //! takes medians over runs). Each log runs the release `slam` binary as a user would, in one
 //! process, single-threaded pipeline; `wall_s` is the binary's own pipeline time (reading and
 //! decompressing the log included, writing the outputs not).
@@ -13,6 +14,7 @@ use std::process::Command;
 use serde_json::{Value, json};
 
 const LOGS: &[&str] = &["intel", "aces"];
+const SCENARIOS: &[&str] = &["sim:office", "sim:fast"];
 
 fn data_dir() -> PathBuf {
     match std::env::var_os("SLAM_DATA") {
@@ -25,13 +27,18 @@ fn main() {
     let json = std::env::args().any(|a| a == "--json");
     let out_root = std::env::temp_dir().join(format!("slam-bench-{}", std::process::id()));
     let mut logs = Vec::new();
+    let mut datasets: Vec<(&str, PathBuf)> = Vec::new();
     for log in LOGS {
         let path = data_dir().join("carmen").join(format!("{log}.clf.bz2"));
         if !path.is_file() {
             eprintln!("bench slam: {} is missing; skipped", path.display());
             continue;
         }
-        let out = out_root.join(log);
+        datasets.push((log, path));
+    }
+    datasets.extend(SCENARIOS.iter().map(|s| (*s, PathBuf::from(s))));
+    for (log, path) in datasets {
+        let out = out_root.join(log.replace(':', "-"));
         let result = Command::new(env!("CARGO_BIN_EXE_slam"))
             .args(["--json", "run"])
             .arg(&path)
@@ -53,6 +60,8 @@ fn main() {
             "keyframes": report["keyframes"],
             "loop_closures": report["loop_closures"],
             "scan_time_ms": report["scan_time_ms"],
+            "ate_rmse_m": report["ate_rmse_m"],
+            "deskew": report["deskew"],
         }));
         if !json {
             eprintln!(

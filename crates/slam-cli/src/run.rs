@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use pgo_core::factors::{BetweenFactor, PriorFactor};
+use pgo_core::factors::{BetweenFactor, PlanarTieFactor, PriorFactor};
 use pgo_core::g2o::{
     Dimension, Edge, EdgeKind as G2oEdgeKind, G2oGraph, QuaternionSemantics, Vertex,
 };
@@ -23,8 +23,8 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 use slam_core::nalgebra::Vector3;
 use slam_core::{
-    Factor, GraphOptimizer, Key, LieGroup, NoiseModel, RobustKernel, ScanEvent, Se2, Se3,
-    SensorEvent, So3, StampedPose, Trajectory,
+    Factor, GraphOptimizer, ImuBias, Key, LieGroup, NavState, NoiseModel, RobustKernel, ScanEvent,
+    Se2, Se3, SensorEvent, So3, StampedPose, Timestamp, Trajectory,
 };
 use slam_pipeline::{
     Pipeline, PipelineConfig, PipelineOutput, PoseGraphFactors, Stages, Variant, merge_streams,
@@ -45,6 +45,114 @@ pub(crate) struct RunConfig {
     pub(crate) lidar: lidar_odometry::LidarConfig,
     /// The back end.
     pub(crate) optimizer: OptimizerConfig,
+    /// The IMU's noise model (IMU variants). Absent: the simulator's own for `sim:NAME`, else
+    /// [`ImuModel::default`].
+    pub(crate) imu: Option<ImuModel>,
+}
+
+/// The pre-integration scheme.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub(crate) enum ImuScheme {
+    /// GTSAM 4.3's default: the mean in the tangent space at the interval's start.
+    Tangent,
+    /// Forster et al. 2017: on the manifold.
+    Manifold,
+}
+
+/// `[imu]`: the IMU's continuous-time noise model and mounting (imu-preint's parameters).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub(crate) struct ImuModel {
+    /// Accelerometer white-noise density (m/s²/√Hz).
+    pub(crate) accel_noise_density: f64,
+    /// Gyroscope white-noise density (rad/s/√Hz).
+    pub(crate) gyro_noise_density: f64,
+    /// Accelerometer bias random-walk density (m/s³/√Hz).
+    pub(crate) accel_bias_random_walk: f64,
+    /// Gyroscope bias random-walk density (rad/s²/√Hz).
+    pub(crate) gyro_bias_random_walk: f64,
+    /// Integration noise density (m/s/√Hz, GTSAM's `integrationCovariance`).
+    pub(crate) integration_sigma: f64,
+    /// Gravity magnitude (m/s², along −z of the map).
+    pub(crate) gravity_m_s2: f64,
+    /// The scheme.
+    pub(crate) scheme: ImuScheme,
+    /// The IMU's position on the base (m).
+    pub(crate) base_from_imu_xyz_m: [f64; 3],
+    /// The IMU's orientation on the base: roll, pitch, yaw (rad, `R = Rz(yaw) Ry(pitch) Rx(roll)`).
+    pub(crate) base_from_imu_rpy_rad: [f64; 3],
+    /// Added to every IMU sample's time (s). Pre-integration holds a sample from its time to
+    /// the next one's (a driver's integrated or averaged output); instantaneous readings,
+    /// such as the simulator's, are centred on their period with `−½ / rate`. Applied to the
+    /// built-in scenarios' stream (the others read as they are). Default 0.
+    pub(crate) time_offset_s: f64,
+}
+
+impl Default for ImuModel {
+    /// A consumer-grade MEMS IMU (the datasheet magnitudes of BMI055/BMI088/MPU-6000 class
+    /// parts), level at the base's origin: conservative for better IMUs.
+    fn default() -> Self {
+        Self {
+            accel_noise_density: 3.0e-3,
+            gyro_noise_density: 3.0e-4,
+            accel_bias_random_walk: 6.0e-3,
+            gyro_bias_random_walk: 4.0e-5,
+            integration_sigma: 1e-4,
+            gravity_m_s2: 9.81,
+            scheme: ImuScheme::Tangent,
+            base_from_imu_xyz_m: [0.0; 3],
+            base_from_imu_rpy_rad: [0.0; 3],
+            time_offset_s: 0.0,
+        }
+    }
+}
+
+impl ImuModel {
+    /// The simulator's IMU, as its configuration states it.
+    fn of_sim(c: &slam_sim::ImuConfig) -> Self {
+        Self {
+            accel_noise_density: c.accel_noise_density,
+            gyro_noise_density: c.gyro_noise_density,
+            accel_bias_random_walk: c.accel_bias_random_walk,
+            gyro_bias_random_walk: c.gyro_bias_random_walk,
+            gravity_m_s2: c.gravity_m_s2,
+            // instantaneous readings, centred on their period (χ² of the factor at the truth:
+            // 50 without, 14 with, of 15 expected; slam-cli's tests/imu_graph.rs)
+            time_offset_s: -0.5 / c.rate_hz,
+            ..Self::default()
+        }
+    }
+    /// imu-preint's stage for this model.
+    fn stage(&self) -> Result<imu_preint::CombinedImuStage> {
+        let [r, p, y] = self.base_from_imu_rpy_rad;
+        let rotation = So3::exp(&Vector3::new(0.0, 0.0, y))
+            .compose(&So3::exp(&Vector3::new(0.0, p, 0.0)))
+            .compose(&So3::exp(&Vector3::new(r, 0.0, 0.0)));
+        let [x, yy, z] = self.base_from_imu_xyz_m;
+        let base_from_imu = Se3::new(rotation, Vector3::new(x, yy, z));
+        let mut params = imu_preint::PreintegrationParams::z_up(
+            self.gravity_m_s2,
+            self.accel_noise_density,
+            self.gyro_noise_density,
+            self.integration_sigma,
+        )
+        .context("[imu]")?;
+        if base_from_imu.log().norm() > 0.0 {
+            params = params.with_body_from_sensor(base_from_imu).context("[imu]")?;
+        }
+        let params = imu_preint::CombinedParams::from_sigmas(
+            params,
+            self.accel_bias_random_walk,
+            self.gyro_bias_random_walk,
+        )
+        .context("[imu]")?;
+        let scheme = match self.scheme {
+            ImuScheme::Tangent => imu_preint::Scheme::Tangent,
+            ImuScheme::Manifold => imu_preint::Scheme::Manifold,
+        };
+        Ok(imu_preint::CombinedImuStage::new(params, scheme))
+    }
 }
 
 /// Which of pgo-core's optimisers the back end uses.
@@ -177,6 +285,31 @@ impl PoseGraphFactors for PgoFactors {
     ) -> Result<Box<dyn Factor>, Self::Error> {
         Ok(Box::new(PriorFactor::new(key, prior, noise)?))
     }
+    fn planar_tie(
+        &self,
+        planar: Key<Se2>,
+        state: Key<NavState>,
+        planar_from_body: Se3,
+        noise: NoiseModel,
+    ) -> Result<Box<dyn Factor>, Self::Error> {
+        Ok(Box::new(PlanarTieFactor::new(planar, state, planar_from_body, noise)?))
+    }
+    fn nav_prior(
+        &self,
+        key: Key<NavState>,
+        prior: NavState,
+        noise: NoiseModel,
+    ) -> Result<Box<dyn Factor>, Self::Error> {
+        Ok(Box::new(PriorFactor::new(key, prior, noise)?))
+    }
+    fn bias_prior(
+        &self,
+        key: Key<ImuBias>,
+        prior: ImuBias,
+        noise: NoiseModel,
+    ) -> Result<Box<dyn Factor>, Self::Error> {
+        Ok(Box::new(PriorFactor::new(key, prior, noise)?))
+    }
 }
 
 /// Where the events come from.
@@ -220,7 +353,9 @@ fn simulated(spec: &str) -> Result<Source> {
 fn simulated_events<'a>(
     sim: &'a slam_sim::Simulation,
     truth: &'a std::cell::RefCell<Vec<StampedPose<Se3>>>,
+    imu_time_offset_s: f64,
 ) -> impl Iterator<Item = Result<SensorEvent, slam_pipeline::MergeError<slam_sim::SimError>>> + 'a {
+    let offset_ns = (imu_time_offset_s * 1e9).round() as i64;
     let max_range_m = sim.config().lidar.max_range_m;
     type Stream<'s> = Box<dyn Iterator<Item = Result<SensorEvent, slam_sim::SimError>> + 's>;
     let scans: Stream<'a> = Box::new((0..sim.n_sweeps()).map(move |i| {
@@ -240,7 +375,10 @@ fn simulated_events<'a>(
     }));
     let odometry: Stream<'a> =
         Box::new(sim.odometry().into_iter().map(|r| Ok(SensorEvent::Odometry(r.odometry))));
-    let imu: Stream<'a> = Box::new(sim.imu_stream().map(|r| Ok(SensorEvent::Imu(r.sample))));
+    let imu: Stream<'a> = Box::new(sim.imu_stream().map(move |r| {
+        let t = Timestamp::from_nanos(r.sample.t.as_nanos() + offset_ns);
+        Ok(SensorEvent::Imu(slam_core::ImuSample { t, ..r.sample }))
+    }));
     merge_streams([scans, odometry, imu])
 }
 
@@ -355,12 +493,21 @@ pub(crate) fn run(args: &RunArgs) -> Result<Value> {
     check_streams(&args.dataset, &source, config.pipeline.variant)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
+    let mut config = config;
+    if config.imu.is_none() {
+        config.imu = Some(match &source {
+            Source::Sim { sim, .. } => ImuModel::of_sim(&sim.config().imu),
+            _ => ImuModel::default(),
+        });
+    }
+    let imu_model = config.imu.clone().unwrap_or_default();
     let stages = Stages {
         odometry: lidar_odometry::LidarOdometry::new(config.lidar.odometry.clone())?,
         loop_closer: lidar_odometry::LoopDetector::new(config.lidar.loop_closure.clone())?,
         optimizer: Backend::new(&config.optimizer)?,
         factors: PgoFactors,
         deskewer: deskew::KnotDeskewer::default(),
+        imu: imu_model.stage()?,
     };
     let pipeline = Pipeline::new(config.pipeline.clone(), stages)?;
     let started = Instant::now();
@@ -369,7 +516,8 @@ pub(crate) fn run(args: &RunArgs) -> Result<Value> {
             let bar = progress_bar(Some(sim.config().duration_s));
             let truth = std::cell::RefCell::new(Vec::with_capacity(sim.n_sweeps()));
             let mut t0 = None;
-            let out = pipeline.run_with_stages(simulated_events(&sim, &truth), |t| {
+            let events = simulated_events(&sim, &truth, imu_model.time_offset_s);
+            let out = pipeline.run_with_stages(events, |t| {
                 let t0 = *t0.get_or_insert(t);
                 bar.set_position((t.seconds_since(t0) * 10.0) as u64);
             });
@@ -452,6 +600,14 @@ pub(crate) fn run(args: &RunArgs) -> Result<Value> {
         "fallbacks": s.fallbacks,
         "odometry_guesses": s.odometry_guesses,
         "deskew": s.deskew.describe(),
+        "imu_samples": s.imu_samples,
+        "imu_guesses": s.imu_guesses,
+        "bias_final": output.inertial.as_ref().and_then(|i| i.keyframes.last()).map(|(_, _, b, _)| {
+            json!({
+                "accel_m_s2": b.accel_m_s2.as_slice(),
+                "gyro_rad_s": b.gyro_rad_s.as_slice(),
+            })
+        }),
         "duration_s": s.duration_s,
         "wall_s": wall_s,
         "realtime_factor": s.duration_s / wall_s,
@@ -485,6 +641,27 @@ fn write_outputs(
     let g2o = out.join("graph.g2o");
     pgo_core::g2o::write_g2o_file(&g2o_graph(output), &g2o)
         .with_context(|| format!("writing {}", g2o.display()))?;
+    if let Some(inertial) = &output.inertial {
+        // the bias estimate at every keyframe with an IMU state, `[acc; gyro]`
+        let mut text = String::from("t,bax,bay,baz,bgx,bgy,bgz\n");
+        for (_, t, b, _) in &inertial.keyframes {
+            let ns = t.as_nanos();
+            let (a, g) = (b.accel_m_s2, b.gyro_rad_s);
+            text.push_str(&format!(
+                "{}.{:09},{},{},{},{},{},{}\n",
+                ns.div_euclid(1_000_000_000),
+                ns.rem_euclid(1_000_000_000),
+                a.x,
+                a.y,
+                a.z,
+                g.x,
+                g.y,
+                g.z
+            ));
+        }
+        let path = out.join("imu_bias.csv");
+        std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
+    }
     let map = output.occupancy(&config.pipeline.occupancy)?;
     let grid = eval::plot::OccupancyGrid {
         width: map.width,

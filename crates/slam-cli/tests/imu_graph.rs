@@ -10,7 +10,7 @@ use pgo_core::{BetweenFactor, Optimizer, OptimizerOptions, PlanarTieFactor, Prio
 use rand::Rng;
 use slam_core::graph::{FactorGraph, Key, NoiseModel, Values};
 use slam_core::nalgebra::Vector3;
-use slam_core::{ImuBias, LieGroup, NavState, Se2, Se3, So3, Timestamp};
+use slam_core::{ImuBias, ImuSample, LieGroup, NavState, Se2, Se3, So3, Timestamp};
 use slam_sim::{Scenario, SimConfig, Simulation};
 
 const KEYFRAME_S: f64 = 0.5;
@@ -51,6 +51,13 @@ fn combined_imu_factors_recover_the_true_velocities_and_biases() {
     let stamp = |k: usize| Timestamp::from_nanos((k as f64 * KEYFRAME_S * 1e9).round() as i64);
     let truth: Vec<_> = (0..=n).map(|k| sim.route().state_at(stamp(k))).collect();
     let sample_index = |k: usize| imu.samples.partition_point(|s| s.t < stamp(k));
+    // instantaneous readings centred on their period (see the consistency test below)
+    let half_ns = (0.5e9 / cfg.rate_hz).round() as i64;
+    let centred: Vec<ImuSample> = imu
+        .samples
+        .iter()
+        .map(|s| ImuSample { t: Timestamp::from_nanos(s.t.as_nanos() - half_ns), ..*s })
+        .collect();
 
     let (x, v, b) = (
         |k| Key::<Se2>::new(b'x', k),
@@ -112,7 +119,7 @@ fn combined_imu_factors_recover_the_true_velocities_and_biases() {
             .expect("dim"),
         );
         pim.reset(&ImuBias::zero());
-        pim.integrate_interval(&imu.samples, stamp(k - 1), stamp(k)).expect("covered");
+        pim.integrate_interval(&centred, stamp(k - 1), stamp(k)).expect("covered");
         graph.add(
             CombinedImuFactor::new(
                 v(k as u32 - 1),
@@ -161,4 +168,62 @@ fn combined_imu_factors_recover_the_true_velocities_and_biases() {
         (estimate.accel_m_s2.x - true_bias.accel_m_s2.x).abs(),
         (estimate.accel_m_s2.y - true_bias.accel_m_s2.y).abs(),
     );
+}
+
+#[test]
+fn the_combined_factor_is_consistent_with_the_simulators_truth() {
+    // the whitened error at the true states and biases is a draw of the factor's noise: its
+    // squared norm averages the residual dimension (15) if the factor models the IMU right
+    let sim =
+        Simulation::new(SimConfig { duration_s: 30.0, ..SimConfig::new(Scenario::Office, 1) })
+            .expect("valid");
+    let cfg = sim.config().imu;
+    let imu = sim.imu();
+    let params = PreintegrationParams::z_up(
+        cfg.gravity_m_s2,
+        cfg.accel_noise_density,
+        cfg.gyro_noise_density,
+        1e-4,
+    )
+    .expect("valid densities");
+    let params =
+        CombinedParams::from_sigmas(params, cfg.accel_bias_random_walk, cfg.gyro_bias_random_walk)
+            .expect("valid random walks");
+    let nav = |k: usize| {
+        let s = &imu.states[k];
+        let pose = lift(&s.world_from_body);
+        let v = s.velocity_in_world_m_s;
+        NavState::new(*pose.rotation(), *pose.translation(), Vector3::new(v.x, v.y, 0.0))
+    };
+    let keys = (Key::new(b'v', 0), Key::new(b'v', 1), Key::new(b'b', 0), Key::new(b'b', 1));
+    // χ² of the interval from sample i to sample j, pre-integrated over `samples`
+    let chi2 = |samples: &[ImuSample], i: usize, j: usize| {
+        let mut pim = PreintegratedCombinedImu::new(params.clone(), Scheme::Tangent, imu.biases[i])
+            .expect("valid");
+        pim.integrate_interval(samples, imu.samples[i].t, imu.samples[j].t).expect("covered");
+        let f = CombinedImuFactor::new(keys.0, keys.1, keys.2, keys.3, &pim).expect("valid");
+        f.whitened_error(&nav(i), &nav(j), &imu.biases[i], &imu.biases[j]).norm_squared()
+    };
+    // the simulator's samples are instantaneous readings; pre-integration holds each from its
+    // time to the next one's, so they are centred on their period (slam run's `time_offset_s`)
+    let half_ns = (0.5e9 / cfg.rate_hz).round() as i64;
+    let centred: Vec<ImuSample> = imu
+        .samples
+        .iter()
+        .map(|s| ImuSample { t: Timestamp::from_nanos(s.t.as_nanos() - half_ns), ..*s })
+        .collect();
+    let step = 50; // 0.25 s intervals at 200 Hz
+    let starts: Vec<usize> = (0..imu.samples.len() - step).step_by(step).collect();
+    let mean =
+        starts.iter().map(|&i| chi2(&centred, i, i + step)).sum::<f64>() / starts.len() as f64;
+    assert!(
+        (12.0..18.0).contains(&mean),
+        "mean χ² {mean} over {} intervals (15 expected)",
+        starts.len()
+    );
+    // held from their own times, the same samples lag the turns by half a period: the first
+    // interval (in a corner) is then far off, its rotation residual many times its noise
+    let lagged = chi2(&imu.samples, 0, step);
+    assert!(lagged > 100.0, "χ² of the first interval held from the samples' own times: {lagged}");
+    eprintln!("mean χ² {mean:.2} centred; first interval uncentred {lagged:.0}");
 }

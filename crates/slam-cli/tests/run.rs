@@ -80,7 +80,35 @@ fn bad_datasets_and_configs_are_errors_naming_them() {
         assert!(stderr.contains(log) && stderr.contains("IMU stream"), "{stderr}");
     }
     // A variant whose stages are not wired yet is refused with a clear message.
-    let out = slam(&["run", "sim:office:1", "--variant", "lloa-imupi-pgo", "--out", d], "1");
+    let out = slam(&["run", "sim:office:1", "--variant", "lloa-pgo-cbmember", "--out", d], "1");
     assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("IMU"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("CBMeMBer"));
+}
+
+#[test]
+fn an_imu_variant_on_a_simulated_run_estimates_the_bias_and_writes_it() {
+    let dir = out_dir("slam-run-imu");
+    let d = dir.to_str().expect("utf-8 path");
+    let out =
+        slam(&["--json", "run", "sim:office:4", "--variant", "lloa-imupi-pgo", "--out", d], "1");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    assert_eq!(v["variant"], "lloa-imupi-pgo");
+    assert_eq!(v["imu_samples"], 800);
+    assert!(v["deskew"].as_str().expect("a string").starts_with("imu: "), "{v}");
+    let gyro = v["bias_final"]["gyro_rad_s"].as_array().expect("the final bias");
+    assert_eq!(gyro.len(), 3);
+    let csv = std::fs::read_to_string(dir.join("imu_bias.csv")).expect("written");
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some("t,bax,bay,baz,bgx,bgy,bgz"));
+    let rows: Vec<Vec<f64>> =
+        lines.map(|l| l.split(',').map(|f| f.parse().expect("a number")).collect()).collect();
+    assert!(rows.len() > 5 && rows.iter().all(|r| r.len() == 7 && r.iter().all(|x| x.is_finite())));
+    assert!(rows.windows(2).all(|w| w[0][0] < w[1][0]), "times increase");
+    // a lloa-pgo run writes no bias
+    let dir = out_dir("slam-run-no-imu");
+    let d = dir.to_str().expect("utf-8 path");
+    let out = slam(&["--json", "run", "sim:office:2", "--out", d], "1");
+    assert!(out.status.success());
+    assert!(!dir.join("imu_bias.csv").exists());
 }

@@ -17,6 +17,13 @@
 //! motion = "auto"
 //! velocity_baseline_s = 0.1
 //!
+//! [imu]
+//! tie_sigmas = [0.005, 0.005, 0.001, 0.001, 0.001, 0.01]
+//! initial_velocity_sigma_m_s = 1.0
+//! initial_accel_bias_sigma_m_s2 = 0.1
+//! initial_gyro_bias_sigma_rad_s = 0.02
+//! max_imu_wait_s = 0.5
+//!
 //! [graph]
 //! odometry_sigmas = [0.02, 0.02, 0.01]
 //! odometry_information_scale = 1.0
@@ -125,8 +132,9 @@ impl Default for MotionConfig {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum DeskewMotion {
-    /// Wheel odometry when its readings cover the sweep (and `motion.use_wheel_odometry` is
-    /// on), else constant velocity.
+    /// With IMU pre-integration, the IMU propagated from the latest keyframe's estimated state
+    /// and bias; else (or before the IMU's first keyframe) wheel odometry when its readings
+    /// cover the sweep (and `motion.use_wheel_odometry` is on); else constant velocity.
     #[default]
     Auto,
     /// Constant velocity from the front end's last two scan poses (KISS-ICP's prior), even
@@ -152,6 +160,45 @@ pub struct DeskewSettings {
 impl Default for DeskewSettings {
     fn default() -> Self {
         Self { motion: DeskewMotion::Auto, velocity_baseline_s: 0.1 }
+    }
+}
+
+/// The IMU in the graph (variants with IMU pre-integration): per keyframe a navigation state
+/// (the base's attitude, position and velocity in the map frame, gravity along `−z`) and an IMU
+/// bias, linked by the IMU stage's factor between consecutive keyframes and tied to the
+/// keyframe's planar pose. The IMU's noise model is the IMU stage's (slam-cli's `[imu]`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct InertialSettings {
+    /// Standard deviations `[roll, pitch, yaw (rad), x, y, z (m)]` of the tie between a
+    /// keyframe's state and its planar pose: yaw, `x`, `y` say they are the same frame (tight),
+    /// roll, pitch and `z` how far the base may leave the plane (a floor's tilt and bumps).
+    /// Default `[0.005, 0.005, 0.001, 0.001, 0.001, 0.01]`.
+    pub tie_sigmas: [f64; 6],
+    /// Standard deviation (m/s) of the prior on the first state's velocity, which starts at
+    /// zero: a static start, or a moving one the IMU factors and the ties correct within a few
+    /// keyframes. Default 1.0.
+    pub initial_velocity_sigma_m_s: f64,
+    /// Standard deviation (m/s²) of the zero-mean prior on the first accelerometer bias.
+    /// Default 0.1.
+    pub initial_accel_bias_sigma_m_s2: f64,
+    /// Standard deviation (rad/s) of the zero-mean prior on the first gyroscope bias.
+    /// Default 0.02.
+    pub initial_gyro_bias_sigma_rad_s: f64,
+    /// How long (s, stream time) a scan may wait for the IMU to cover its sweep before it is
+    /// processed with what there is. Default 0.5 s.
+    pub max_imu_wait_s: f64,
+}
+
+impl Default for InertialSettings {
+    fn default() -> Self {
+        Self {
+            tie_sigmas: [0.005, 0.005, 0.001, 0.001, 0.001, 0.01],
+            initial_velocity_sigma_m_s: 1.0,
+            initial_accel_bias_sigma_m_s2: 0.1,
+            initial_gyro_bias_sigma_rad_s: 0.02,
+            max_imu_wait_s: 0.5,
+        }
     }
 }
 
@@ -232,6 +279,8 @@ pub struct PipelineConfig {
     pub motion: MotionConfig,
     /// Deskewing sweeps with per-point times.
     pub deskew: DeskewSettings,
+    /// The IMU in the graph (IMU variants).
+    pub imu: InertialSettings,
     /// The pose graph.
     pub graph: GraphConfig,
     /// The occupancy map.
@@ -255,6 +304,19 @@ impl PipelineConfig {
     pub fn validate(&self) -> Result<(), PipelineError> {
         positive("motion.max_odometry_gap_s", self.motion.max_odometry_gap_s)?;
         positive("deskew.velocity_baseline_s", self.deskew.velocity_baseline_s)?;
+        for s in self.imu.tie_sigmas {
+            positive("imu.tie_sigmas", s)?;
+        }
+        positive("imu.initial_velocity_sigma_m_s", self.imu.initial_velocity_sigma_m_s)?;
+        positive("imu.initial_accel_bias_sigma_m_s2", self.imu.initial_accel_bias_sigma_m_s2)?;
+        positive("imu.initial_gyro_bias_sigma_rad_s", self.imu.initial_gyro_bias_sigma_rad_s)?;
+        if !(self.imu.max_imu_wait_s.is_finite() && self.imu.max_imu_wait_s >= 0.0) {
+            return Err(PipelineError::Config {
+                key: "imu.max_imu_wait_s",
+                value: self.imu.max_imu_wait_s.to_string(),
+                expected: "non-negative and finite",
+            });
+        }
         if !(self.motion.max_odometry_wait_s.is_finite() && self.motion.max_odometry_wait_s >= 0.0)
         {
             return Err(PipelineError::Config {

@@ -11,7 +11,10 @@ use std::collections::BTreeMap;
 
 use nalgebra::{DMatrix, Matrix3};
 use slam_core::stages::StageError;
-use slam_core::{Factor, FactorGraph, Key, NoiseModel, RobustKernel, Se2, Timestamp, Values};
+use slam_core::{
+    Factor, FactorGraph, ImuBias, Key, NavState, NoiseModel, RobustKernel, Se2, Se3, Timestamp,
+    Values,
+};
 
 use crate::error::PipelineError;
 
@@ -34,6 +37,30 @@ pub trait PoseGraphFactors {
         &self,
         key: Key<Se2>,
         prior: Se2,
+        noise: NoiseModel,
+    ) -> Result<Box<dyn Factor>, Self::Error>;
+    /// Ties a navigation state to a planar pose: `r = Log((L(X) · C)⁻¹ · P)` (6-dimensional,
+    /// SE(3)'s `[rotation; translation]`), `L` the lift of the planar pose to SE(3), `C =
+    /// planar_from_body` and `P` the state's pose.
+    fn planar_tie(
+        &self,
+        planar: Key<Se2>,
+        state: Key<NavState>,
+        planar_from_body: Se3,
+        noise: NoiseModel,
+    ) -> Result<Box<dyn Factor>, Self::Error>;
+    /// A prior on a navigation state (9-dimensional, in its chart).
+    fn nav_prior(
+        &self,
+        key: Key<NavState>,
+        prior: NavState,
+        noise: NoiseModel,
+    ) -> Result<Box<dyn Factor>, Self::Error>;
+    /// A prior on an IMU bias (6-dimensional, `[acc; gyro]`).
+    fn bias_prior(
+        &self,
+        key: Key<ImuBias>,
+        prior: ImuBias,
         noise: NoiseModel,
     ) -> Result<Box<dyn Factor>, Self::Error>;
 }
@@ -239,10 +266,14 @@ impl KeyframeGraph {
             stamp,
             source: Box::new(e),
         };
-        for k in &self.keyframes[values.len().min(self.keyframes.len())..] {
+        // keyframes enter the values in id order (other variables may be there too)
+        let done = self.keyframes.partition_point(|k| values.contains(keyframe_key(k.id).id()));
+        for k in &self.keyframes[done..] {
             values.insert(keyframe_key(k.id), k.world_from_sensor)?;
         }
-        if graph.is_empty()
+        // the gauge prior, the first time keyframes enter (other factors, the IMU's, may be in
+        // the graph already)
+        if done == 0
             && let Some(first) = self.keyframes.first()
         {
             let noise = NoiseModel::isotropic(3, prior_sigma).map_err(|source| {

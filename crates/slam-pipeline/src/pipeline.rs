@@ -7,24 +7,24 @@ use nalgebra::{DMatrix, Matrix3, Point2, Point3, Vector3};
 use slam_core::event::ScanEvent;
 use slam_core::stages::OptimizationSummary;
 use slam_core::{
-    FactorGraph, GraphOptimizer, LaserOdometry, LieGroup, LoopCloser, Se2, Se3, SensorEvent, So3,
-    StampedPose, SweepDeskewer, Timestamp, Values,
+    FactorGraph, GraphOptimizer, InertialFactors, LaserOdometry, LieGroup, LoopCloser, Se2, Se3,
+    SensorEvent, StampedPose, SweepDeskewer, Timestamp, Values,
 };
 
 use crate::config::{DeskewMotion, PipelineConfig, Variant};
 use crate::error::PipelineError;
 use crate::graph::{KeyframeGraph, PoseGraphFactors};
+use crate::inertial::{Inertial, InertialOutput, lifted, planar_part, pose_on};
 use crate::motion::{OdometryTrack, sensor_motion};
 use crate::occupancy::OccupancyMap;
 use crate::uncertainty::{GraphUncertainty, PendingStep};
 
-/// The stages a pipeline is built from. IMU pre-integration (a
-/// [`Preintegrator`](slam_core::Preintegrator) producing IMU factors between keyframes) and the
-/// CBMeMBer filter (a [`MultiTargetFilter`](slam_core::MultiTargetFilter) on `Detections`
-/// events) take their places here when a later issue wires them; until then the variants that
-/// need them are refused by [`Pipeline::new`].
+/// The stages a pipeline is built from. The CBMeMBer filter (a
+/// [`MultiTargetFilter`](slam_core::MultiTargetFilter) on `Detections` events) takes its place
+/// here when a later issue wires it; until then the variants that need it are refused by
+/// [`Pipeline::new`].
 #[derive(Debug)]
-pub struct Stages<O, L, G, F, D> {
+pub struct Stages<O, L, G, F, D, I> {
     /// The laser-odometry front end (points `Point2<f64>` in the sensor frame, poses `Se2`).
     pub odometry: O,
     /// The loop closer (used when the variant has PGO).
@@ -35,6 +35,8 @@ pub struct Stages<O, L, G, F, D> {
     pub factors: F,
     /// Deskews sweeps that carry per-point times (every variant).
     pub deskewer: D,
+    /// IMU factors and IMU-propagated motion (used when the variant has IMU pre-integration).
+    pub imu: I,
 }
 
 /// Where a scan ended up: anchored at a keyframe.
@@ -55,6 +57,8 @@ pub struct ScanPose {
 /// How the sweeps were deskewed (see [`DeskewSettings`](crate::DeskewSettings)).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct DeskewCounts {
+    /// Sweeps deskewed with the IMU propagated from the latest keyframe's estimate.
+    pub imu: usize,
     /// Sweeps deskewed with the wheel odometry's readings over the sweep.
     pub wheel_odometry: usize,
     /// Sweeps deskewed with the constant velocity of the front end's last two scan poses.
@@ -72,7 +76,8 @@ impl DeskewCounts {
     /// One line for reports: `none: no per-point times` when no sweep had them, `off` when
     /// deskew was switched off, else the count per motion source.
     pub fn describe(&self) -> String {
-        let timed = self.wheel_odometry + self.constant_velocity + self.no_motion + self.off;
+        let timed =
+            self.imu + self.wheel_odometry + self.constant_velocity + self.no_motion + self.off;
         if timed == 0 {
             return "none: no per-point times".to_owned();
         }
@@ -81,6 +86,7 @@ impl DeskewCounts {
         }
         let mut parts = Vec::new();
         for (n, what) in [
+            (self.imu, "imu"),
             (self.wheel_odometry, "wheel odometry"),
             (self.constant_velocity, "constant velocity"),
             (self.no_motion, "not deskewed (no motion yet)"),
@@ -117,6 +123,10 @@ pub struct RunSummary {
     pub odometry_guesses: usize,
     /// How the sweeps were deskewed.
     pub deskew: DeskewCounts,
+    /// IMU samples received (every variant counts them; IMU variants use them).
+    pub imu_samples: usize,
+    /// Scans whose motion guess came from the IMU.
+    pub imu_guesses: usize,
     /// Time from the first to the last event (s).
     pub duration_s: f64,
     /// The last optimisation's summary.
@@ -151,6 +161,8 @@ pub struct PipelineOutput {
     pub scans: Vec<ScanPose>,
     /// Counts.
     pub summary: RunSummary,
+    /// The IMU's estimates (variants with IMU pre-integration).
+    pub inertial: Option<InertialOutput>,
 }
 
 impl PipelineOutput {
@@ -189,7 +201,7 @@ impl PipelineOutput {
 }
 
 /// A finished run's output and the stages handed back.
-pub type Finished<O, L, G, F, D> = (PipelineOutput, Stages<O, L, G, F, D>);
+pub type Finished<O, L, G, F, D, I> = (PipelineOutput, Stages<O, L, G, F, D, I>);
 
 /// A scan waiting for odometry to cover its stamp.
 #[derive(Debug)]
@@ -199,14 +211,16 @@ struct Pending {
     /// The latest time odometry must reach to cover the scan (its stamp, or its last point's
     /// time when it is to be deskewed).
     end: Timestamp,
+    /// The latest time the IMU must reach (IMU variants: the sweep's last point or stamp).
+    imu_end: Option<Timestamp>,
 }
 
 /// The SLAM pipeline (see the crate documentation).
 #[derive(Debug)]
-pub struct Pipeline<O, L, G, F, D> {
+pub struct Pipeline<O, L, G, F, D, I> {
     config: PipelineConfig,
     loop_kernel: slam_core::RobustKernel,
-    stages: Stages<O, L, G, F, D>,
+    stages: Stages<O, L, G, F, D, I>,
     graph: KeyframeGraph,
     scans: Vec<ScanPose>,
     summary: RunSummary,
@@ -239,6 +253,12 @@ pub struct Pipeline<O, L, G, F, D> {
     /// Buffers of the deskew: the motion's knots and the deskewed points.
     knots: Vec<StampedPose<Se3>>,
     deskewed: Vec<Point3<f64>>,
+    /// The IMU's state (variants with IMU pre-integration).
+    inertial: Option<Inertial>,
+    /// The sensor poses the IMU propagated for the current scan (guess and deskew).
+    imu_poses: Vec<StampedPose<Se3>>,
+    /// The previous scan's stamp (for the IMU's motion guess).
+    previous_stamp: Option<Timestamp>,
 }
 
 fn stage_err(
@@ -246,12 +266,6 @@ fn stage_err(
     stamp: Timestamp,
 ) -> impl Fn(Box<dyn std::error::Error + Send + Sync>) -> PipelineError {
     move |source| PipelineError::Stage { stage, stamp, source }
-}
-
-/// A planar pose as a 3-D one (`z = 0`, rotation about `z`).
-fn lifted(p: &Se2) -> Se3 {
-    let t = p.translation();
-    Se3::new(So3::exp(&Vector3::new(0.0, 0.0, p.angle_rad())), Vector3::new(t.x, t.y, 0.0))
 }
 
 /// The earliest and latest point time of a scan.
@@ -302,28 +316,23 @@ fn finite(p: &Se2) -> bool {
     p.to_xytheta().iter().all(|v| v.is_finite())
 }
 
-impl<O, L, G, F, D> Pipeline<O, L, G, F, D>
+impl<O, L, G, F, D, I> Pipeline<O, L, G, F, D, I>
 where
     O: LaserOdometry<Point = Point2<f64>, Pose = Se2>,
     L: LoopCloser<Point = Point2<f64>, Pose = Se2>,
     G: GraphOptimizer,
     F: PoseGraphFactors,
     D: SweepDeskewer,
+    I: InertialFactors,
 {
     /// A pipeline with `config` over `stages`; errors on invalid configuration and on a
-    /// variant whose stages are not wired yet (IMU pre-integration, CBMeMBer).
+    /// variant whose stages are not wired yet (CBMeMBer).
     pub fn new(
         config: PipelineConfig,
-        stages: Stages<O, L, G, F, D>,
+        stages: Stages<O, L, G, F, D, I>,
     ) -> Result<Self, PipelineError> {
         config.validate()?;
         let switches = config.variant.switches();
-        if switches.imu_preintegration {
-            return Err(PipelineError::StageNotWired {
-                variant: config.variant.name(),
-                stage: "IMU pre-integration (IMU deskew and IMU factors)",
-            });
-        }
         if switches.cbmember {
             return Err(PipelineError::StageNotWired {
                 variant: config.variant.name(),
@@ -332,6 +341,7 @@ where
         }
         let loop_kernel = config.loop_kernel()?;
         let odometry_track = OdometryTrack::new(config.motion.max_odometry_gap_s);
+        let inertial = switches.imu_preintegration.then(|| Inertial::new(config.imu.clone()));
         Ok(Self {
             config,
             loop_kernel,
@@ -355,6 +365,9 @@ where
             velocity: None,
             knots: Vec::new(),
             deskewed: Vec::new(),
+            inertial,
+            imu_poses: Vec::new(),
+            previous_stamp: None,
         })
     }
 
@@ -367,7 +380,7 @@ where
         &self.summary
     }
     /// The stages (for inspection).
-    pub fn stages(&self) -> &Stages<O, L, G, F, D> {
+    pub fn stages(&self) -> &Stages<O, L, G, F, D, I> {
         &self.stages
     }
     /// Bytes the pipeline itself holds (not its stages'): the keyframe graph
@@ -415,7 +428,7 @@ where
         mut self,
         events: impl IntoIterator<Item = Result<SensorEvent, E>>,
         mut on_event: impl FnMut(Timestamp),
-    ) -> Result<Finished<O, L, G, F, D>, PipelineError>
+    ) -> Result<Finished<O, L, G, F, D, I>, PipelineError>
     where
         E: std::error::Error + Send + Sync + 'static,
     {
@@ -454,8 +467,14 @@ where
                     && (scan.odom_from_base.is_none() || end > scan.scan.stamp)
                     && !self.odometry_track.is_empty()
                     && self.odometry_track.latest().is_some_and(|l| l < end);
-                if waits || !self.pending.is_empty() {
-                    self.pending.push_back(Pending { index, scan, end });
+                // an IMU variant waits for the samples over the sweep (once there are any)
+                let imu_end = self.inertial.as_ref().map(|_| time_extent(&scan).1);
+                let waits_imu = match (&self.inertial, imu_end) {
+                    (Some(i), Some(e)) => i.latest().is_some_and(|l| l < e),
+                    _ => false,
+                };
+                if waits || waits_imu || !self.pending.is_empty() {
+                    self.pending.push_back(Pending { index, scan, end, imu_end });
                 } else {
                     self.process_scan(&scan)?;
                 }
@@ -470,9 +489,15 @@ where
                 }
                 self.odometry_track.push(o.t, o.odom_from_base);
             }
-            // IMU samples, detections and position fixes are for stages not wired yet
-            // (IMU-PI, CBMeMBer); lloa and lloa-pgo do not use them.
-            SensorEvent::Imu(_) | SensorEvent::Detections(_) | SensorEvent::Position(_) => {}
+            SensorEvent::Imu(sample) => {
+                self.summary.imu_samples += 1;
+                if let Some(inertial) = &mut self.inertial {
+                    inertial.push(index, sample)?;
+                }
+            }
+            // Detections and position fixes are for stages not wired yet (CBMeMBer); the
+            // variants without it do not use them.
+            SensorEvent::Detections(_) | SensorEvent::Position(_) => {}
         }
         self.flush_pending(t, false)
     }
@@ -482,8 +507,22 @@ where
     fn flush_pending(&mut self, now: Timestamp, all: bool) -> Result<(), PipelineError> {
         while let Some(front) = self.pending.front() {
             let stamp = front.scan.scan.stamp;
-            let covered = self.odometry_track.latest().is_some_and(|l| l >= front.end);
-            let waited = now.seconds_since(stamp) > self.config.motion.max_odometry_wait_s;
+            let odometry_covered = self.odometry_track.latest().is_some_and(|l| l >= front.end);
+            let imu_covered = match (&self.inertial, front.imu_end) {
+                (Some(i), Some(e)) => i.latest().is_some_and(|l| l >= e),
+                _ => true,
+            };
+            // covered by both; in an IMU variant, odometry that never came does not hold a
+            // scan back (it did not make it wait)
+            let odometry_covered =
+                odometry_covered || (self.inertial.is_some() && self.odometry_track.is_empty());
+            let covered = odometry_covered && imu_covered;
+            let max_wait_s = self
+                .config
+                .motion
+                .max_odometry_wait_s
+                .max(self.inertial.as_ref().map_or(0.0, Inertial::max_wait_s));
+            let waited = now.seconds_since(stamp) > max_wait_s;
             if !(covered || waited || all) {
                 break;
             }
@@ -500,7 +539,7 @@ where
     }
 
     /// [`Pipeline::finish`], also handing back the stages (for their own statistics).
-    pub fn finish_with_stages(mut self) -> Result<Finished<O, L, G, F, D>, PipelineError> {
+    pub fn finish_with_stages(mut self) -> Result<Finished<O, L, G, F, D, I>, PipelineError> {
         let now = self.last_time.unwrap_or(Timestamp::from_nanos(0));
         self.flush_pending(now, true)?;
         if self.scans.is_empty() {
@@ -521,11 +560,16 @@ where
         };
         self.summary.keyframes = self.graph.keyframes().len();
         self.summary.loop_closures = self.graph.n_loops();
+        let inertial = match &self.inertial {
+            Some(i) => Some(i.output(&self.values)?),
+            None => None,
+        };
         let output = PipelineOutput {
             variant: self.config.variant,
             graph: self.graph,
             scans: self.scans,
             summary: self.summary,
+            inertial,
         };
         Ok((output, self.stages))
     }
@@ -548,7 +592,8 @@ where
         let stamp = scan.scan.stamp;
         let base_from_sensor = planar(&scan.base_from_sensor);
         let odom = self.odom_pose_at(scan);
-        let points = self.deskewed_points(scan, &base_from_sensor)?;
+        let imu_poses = self.propagate_imu(scan)?;
+        let points = self.deskewed_points(scan, &base_from_sensor, imu_poses)?;
         self.odometry_track.forget_before(stamp);
         let guess = match (self.previous_odom, odom) {
             (Some(prev), Some(now)) => Some(sensor_motion(&prev, &now, &base_from_sensor)),
@@ -557,6 +602,26 @@ where
         self.previous_odom = odom;
         if guess.is_some() {
             self.summary.odometry_guesses += 1;
+        }
+        // the IMU's relative motion since the previous scan: its rotation with the wheels'
+        // translation when both exist (the gyro knows the turn better, the wheels the distance)
+        let imu_guess = match (imu_poses, self.previous_stamp) {
+            (true, Some(prev)) => pose_on(&self.imu_poses, prev)
+                .zip(pose_on(&self.imu_poses, stamp))
+                .map(|(a, b)| planar_part(&a.between(&b))),
+            _ => None,
+        };
+        self.previous_stamp = Some(stamp);
+        let guess = match (guess, imu_guess) {
+            (Some(w), Some(i)) => {
+                let t = w.translation();
+                Some(Se2::new(t.x, t.y, i.angle_rad()))
+            }
+            (None, Some(i)) => Some(i),
+            (g, None) => g,
+        };
+        if imu_guess.is_some() {
+            self.summary.imu_guesses += 1;
         }
         let update = self
             .stages
@@ -610,6 +675,19 @@ where
                 }
                 _ => self.graph.add_keyframe(stamp, pose, points32),
             };
+            if let Some(inertial) = &mut self.inertial {
+                let world = self.graph.keyframes()[id as usize].world_from_sensor;
+                inertial.add_keyframe(
+                    id,
+                    stamp,
+                    &world,
+                    &scan.base_from_sensor.inverse(),
+                    &self.stages.factors,
+                    &mut self.stages.imu,
+                    &mut self.factor_graph,
+                    &mut self.values,
+                )?;
+            }
             self.last_keyframe_odom = Some(pose);
             self.scans.push(ScanPose {
                 stamp,
@@ -643,12 +721,27 @@ where
         Ok(())
     }
 
+    /// IMU variants: the sensor poses propagated from the latest keyframe's estimate to the
+    /// scan's sweep end, into `imu_poses`; whether there are any.
+    fn propagate_imu(&mut self, scan: &ScanEvent) -> Result<bool, PipelineError> {
+        let Some(inertial) = &mut self.inertial else { return Ok(false) };
+        let end = time_extent(scan).1;
+        inertial.sensor_poses(
+            &mut self.stages.imu,
+            end,
+            &scan.base_from_sensor,
+            &mut self.imu_poses,
+        )
+    }
+
     /// The scan's points, deskewed to its stamp when it carries per-point times (module
-    /// [`config`](crate::config)'s `[deskew]`), in the plane.
+    /// [`config`](crate::config)'s `[deskew]`), in the plane. `imu_poses`: the IMU's sensor
+    /// poses over the sweep are in `self.imu_poses`.
     fn deskewed_points(
         &mut self,
         scan: &ScanEvent,
         base_from_sensor: &Se2,
+        imu_poses: bool,
     ) -> Result<Vec<Point2<f64>>, PipelineError> {
         let planar_points = |points: &mut dyn Iterator<Item = Point3<f64>>| {
             points.map(|p| Point2::new(p.x, p.y)).collect::<Vec<_>>()
@@ -667,6 +760,18 @@ where
         let stamp = scan.scan.stamp;
         let (lo, hi) = time_extent(scan);
         self.knots.clear();
+        // the IMU: its propagated poses cover the sweep when they start at or before it
+        if mode == DeskewMotion::Auto
+            && imu_poses
+            && self.imu_poses.first().is_some_and(|k| k.t <= lo)
+        {
+            counts.imu += 1;
+            self.stages
+                .deskewer
+                .deskew(&scan.scan, stamp, &self.imu_poses, &mut self.deskewed)
+                .map_err(|e| stage_err("deskew", stamp)(Box::new(e)))?;
+            return Ok(planar_points(&mut self.deskewed.iter().copied()));
+        }
         // wheel odometry: the sensor's poses at the readings inside the sweep and at its ends
         if mode == DeskewMotion::Auto && self.config.motion.use_wheel_odometry {
             let (a, b) = (self.odometry_track.pose_at(lo), self.odometry_track.pose_at(hi));
@@ -827,6 +932,9 @@ where
             .optimize(&self.factor_graph, &mut self.values)
             .map_err(|e| stage_err("pose-graph optimiser", stamp)(Box::new(e)))?;
         let moved = self.graph.update_from(&self.values)?;
+        if let Some(inertial) = &mut self.inertial {
+            inertial.refresh(&self.values)?;
+        }
         self.summary.optimizations += 1;
         self.summary.last_optimization = Some(summary.clone());
         self.stages.loop_closer.update_poses(&moved);

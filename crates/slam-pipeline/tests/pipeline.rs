@@ -294,7 +294,7 @@ fn a_stream_without_scans_is_an_error_and_a_failing_stage_is_named() {
 
 #[test]
 fn variants_whose_stages_are_not_wired_are_refused() {
-    for v in [Variant::LloaImupiPgo, Variant::LloaPgoCbmember, Variant::LloaImupiPgoCbmember] {
+    for v in [Variant::LloaPgoCbmember, Variant::LloaImupiPgoCbmember] {
         let e =
             Pipeline::new(config(v), stages(FakeOdometry::new(vec![], 1))).expect_err("not wired");
         assert!(matches!(e, PipelineError::StageNotWired { .. }), "{e}");

@@ -8,9 +8,10 @@ use std::collections::BTreeMap;
 use slam_core::nalgebra::{DMatrix, DMatrixViewMut, DVectorViewMut, Point2, Point3};
 use slam_core::stages::{OdometryUpdate, OptimizationSummary, Registration, Termination};
 use slam_core::{
-    Factor, FactorError, FactorGraph, GraphOptimizer, Key, KeyId, LaserOdometry, LieGroup,
-    LoopCloser, LoopClosure, NoiseModel, RobustKernel, ScanEvent, Se2, Se3, SensorEvent,
-    StampedPose, SweepDeskewer, TimedPoint, TimedScan, Timestamp, Values, WheelOdometry,
+    Factor, FactorError, FactorGraph, GraphOptimizer, ImuBias, ImuFactorKeys, ImuSample,
+    InertialFactors, Key, KeyId, LaserOdometry, LieGroup, LoopCloser, LoopClosure, NavState,
+    NoiseModel, RobustKernel, ScanEvent, Se2, Se3, SensorEvent, StampedPose, SweepDeskewer,
+    TimedPoint, TimedScan, Timestamp, Values, WheelOdometry,
 };
 use slam_pipeline::{PoseGraphFactors, Stages};
 
@@ -175,6 +176,93 @@ impl Factor for TestBetween {
     }
 }
 
+/// A factor of any keys and dimension whose residual reads the keys' values (so a missing or
+/// mistyped value is an error) and is zero: for the bookkeeping of the IMU's variables.
+#[derive(Clone, Debug)]
+pub struct KeysFactor {
+    pub kind: &'static str,
+    pub keys: Vec<KeyId>,
+    pub noise: NoiseModel,
+}
+
+impl Factor for KeysFactor {
+    fn keys(&self) -> &[KeyId] {
+        &self.keys
+    }
+    fn residual_dim(&self) -> usize {
+        self.noise.dim()
+    }
+    fn evaluate(
+        &self,
+        values: &Values,
+        mut residual: DVectorViewMut<'_, f64>,
+        _jacobians: Option<&mut [DMatrixViewMut<'_, f64>]>,
+    ) -> Result<(), FactorError> {
+        for k in &self.keys {
+            values.get_dyn(*k)?;
+        }
+        residual.fill(0.0);
+        Ok(())
+    }
+    fn noise_model(&self) -> &NoiseModel {
+        &self.noise
+    }
+    fn robust_kernel(&self) -> RobustKernel {
+        RobustKernel::none()
+    }
+}
+
+/// The IMU stage's stub: a [`KeysFactor`] between keyframes predicting the state unchanged but
+/// for its velocity `(1, 0, 0)`, and body poses at `start`, every sample inside and `end`
+/// moving at 1 m/s along the start state's x axis; records the intervals it was asked for.
+#[derive(Debug, Default)]
+pub struct FakeImu {
+    pub intervals: Vec<(Timestamp, Timestamp, usize)>,
+    pub propagations: Vec<(Timestamp, Timestamp)>,
+}
+
+impl InertialFactors for FakeImu {
+    type Error = StubError;
+    fn between(
+        &mut self,
+        samples: &[ImuSample],
+        start: Timestamp,
+        end: Timestamp,
+        state_i: &NavState,
+        _bias_i: &ImuBias,
+        keys: ImuFactorKeys,
+    ) -> Result<(Box<dyn Factor>, NavState), StubError> {
+        if samples.first().is_none_or(|s| s.t > start) || samples.last().is_none_or(|s| s.t < end) {
+            return Err(StubError(format!("samples do not cover [{start}, {end}]")));
+        }
+        self.intervals.push((start, end, samples.len()));
+        let ids = vec![keys.nav_i.id(), keys.nav_j.id(), keys.bias_i.id(), keys.bias_j.id()];
+        let noise = NoiseModel::unit(15).map_err(|e| StubError(e.to_string()))?;
+        let mut predicted = *state_i;
+        predicted.velocity = Point3::new(1.0, 0.0, 0.0).coords;
+        Ok((Box::new(KeysFactor { kind: "imu", keys: ids, noise }), predicted))
+    }
+    fn propagate(
+        &mut self,
+        samples: &[ImuSample],
+        start: Timestamp,
+        end: Timestamp,
+        state: &NavState,
+        _bias: &ImuBias,
+        out: &mut Vec<StampedPose<Se3>>,
+    ) -> Result<(), StubError> {
+        self.propagations.push((start, end));
+        out.clear();
+        let inside = samples.iter().map(|s| s.t).filter(|t| *t > start && *t < end);
+        for t in std::iter::once(start).chain(inside).chain(std::iter::once(end)) {
+            let dx = t.seconds_since(start);
+            let step = Se3::new(slam_core::So3::identity(), Point3::new(dx, 0.0, 0.0).coords);
+            out.push(StampedPose { t, pose: state.pose().compose(&step) });
+        }
+        Ok(())
+    }
+}
+
 #[derive(Debug, Default)]
 pub struct TestFactors;
 
@@ -202,6 +290,31 @@ impl PoseGraphFactors for TestFactors {
             noise,
             kernel: RobustKernel::none(),
         }))
+    }
+    fn planar_tie(
+        &self,
+        planar: Key<Se2>,
+        state: Key<NavState>,
+        _planar_from_body: Se3,
+        noise: NoiseModel,
+    ) -> Result<Box<dyn Factor>, StubError> {
+        Ok(Box::new(KeysFactor { kind: "tie", keys: vec![planar.id(), state.id()], noise }))
+    }
+    fn nav_prior(
+        &self,
+        key: Key<NavState>,
+        _prior: NavState,
+        noise: NoiseModel,
+    ) -> Result<Box<dyn Factor>, StubError> {
+        Ok(Box::new(KeysFactor { kind: "nav prior", keys: vec![key.id()], noise }))
+    }
+    fn bias_prior(
+        &self,
+        key: Key<ImuBias>,
+        _prior: ImuBias,
+        noise: NoiseModel,
+    ) -> Result<Box<dyn Factor>, StubError> {
+        Ok(Box::new(KeysFactor { kind: "bias prior", keys: vec![key.id()], noise }))
     }
 }
 
@@ -277,7 +390,7 @@ impl SweepDeskewer for ExactDeskewer {
 }
 
 pub type TestStages =
-    Stages<FakeOdometry, FakeLoopCloser, StubOptimizer, TestFactors, ExactDeskewer>;
+    Stages<FakeOdometry, FakeLoopCloser, StubOptimizer, TestFactors, ExactDeskewer, FakeImu>;
 
 pub fn stages(odometry: FakeOdometry) -> TestStages {
     Stages {
@@ -286,6 +399,7 @@ pub fn stages(odometry: FakeOdometry) -> TestStages {
         optimizer: StubOptimizer::default(),
         factors: TestFactors,
         deskewer: ExactDeskewer::default(),
+        imu: FakeImu::default(),
     }
 }
 
