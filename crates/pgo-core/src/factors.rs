@@ -400,6 +400,69 @@ impl Factor for PlanarTieFactor {
     }
 }
 
+/// The velocity of a navigation state in its own body frame measured: `r = Rᵀ v − z` (3-D,
+/// body axes). For a wheeled ground robot, `z = (v_wheel, 0, 0)`: the wheels' forward speed
+/// and the non-holonomic constraint (no sideways or vertical motion of the base), weighed per
+/// axis by the noise model.
+///
+/// Jacobian in the state's chart `(R Exp δθ, p + R δp, v + R δv)`:
+/// `∂r/∂[δθ, δp, δv] = [(Rᵀv)^, 0, I]`.
+#[derive(Clone, Debug)]
+pub struct BodyVelocityFactor {
+    keys: [KeyId; 1],
+    measured: Vector3<f64>,
+    noise: NoiseModel,
+    kernel: RobustKernel,
+}
+
+impl BodyVelocityFactor {
+    /// The body-frame velocity of `state` measured as `measured` (m/s); a 3-D noise model.
+    pub fn new(
+        state: Key<slam_core::NavState>,
+        measured: Vector3<f64>,
+        noise: NoiseModel,
+    ) -> Result<Self, FactorError> {
+        check_dim(&noise, 3)?;
+        Ok(Self { keys: [state.id()], measured, noise, kernel: RobustKernel::none() })
+    }
+    /// The same factor with a robust kernel.
+    pub fn with_kernel(mut self, kernel: RobustKernel) -> Self {
+        self.kernel = kernel;
+        self
+    }
+}
+
+impl Factor for BodyVelocityFactor {
+    fn keys(&self) -> &[KeyId] {
+        &self.keys
+    }
+    fn residual_dim(&self) -> usize {
+        3
+    }
+    fn evaluate(
+        &self,
+        values: &Values,
+        mut residual: DVectorViewMut<'_, f64>,
+        jacobians: Option<&mut [DMatrixViewMut<'_, f64>]>,
+    ) -> Result<(), FactorError> {
+        let state = values.get(Key::<slam_core::NavState>::from_id(self.keys[0]))?;
+        let body = state.body_velocity();
+        residual.copy_from(&(body - self.measured));
+        if let Some(j) = jacobians {
+            j[0].fill(0.0);
+            j[0].fixed_view_mut::<3, 3>(0, 0).copy_from(&slam_core::lie::hat(&body));
+            j[0].fixed_view_mut::<3, 3>(0, 6).copy_from(&Matrix3::identity());
+        }
+        Ok(())
+    }
+    fn noise_model(&self) -> &NoiseModel {
+        &self.noise
+    }
+    fn robust_kernel(&self) -> RobustKernel {
+        self.kernel
+    }
+}
+
 /// A landmark position observed in the frame of a pose: `r = X⁻¹ ℓ − z`, for planar poses with
 /// 2-D landmarks (g2o's `EDGE_SE2_XY`) and 3-D poses with 3-D landmarks.
 #[derive(Clone, Debug)]

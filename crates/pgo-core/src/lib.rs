@@ -13,7 +13,7 @@ pub mod solver;
 
 pub use error::PgoError;
 pub use factors::{
-    BetweenFactor, PlanarTieFactor, PointObservationFactor, PriorFactor,
+    BetweenFactor, BodyVelocityFactor, PlanarTieFactor, PointObservationFactor, PriorFactor,
     QuaternionErrorBetweenFactor, RangeBearingFactor,
 };
 pub use problem::{Problem, Se3EdgeError};

@@ -3,7 +3,7 @@
 
 use nalgebra::{DMatrix, Vector2, Vector3};
 use pgo_core::{
-    BetweenFactor, PlanarTieFactor, PointObservationFactor, PriorFactor,
+    BetweenFactor, BodyVelocityFactor, PlanarTieFactor, PointObservationFactor, PriorFactor,
     QuaternionErrorBetweenFactor, RangeBearingFactor,
 };
 use proptest::prelude::*;
@@ -80,6 +80,15 @@ proptest! {
         let mut v = Values::new();
         v.insert(k, a.retract(&(delta * 0.5))).unwrap();
         check_factor_jacobians(&PriorFactor::new(k, a, info(9)).unwrap(), &v, 1e-6, 1e-6).map_err(TestCaseError::fail)?;
+    }
+
+    #[test]
+    fn body_velocity(state in st::navstate(5.0, 3.0), z in st::vector3(3.0)) {
+        let k = Key::<NavState>::new(b'n', 0);
+        let mut v = Values::new();
+        v.insert(k, state).unwrap();
+        let f = BodyVelocityFactor::new(k, z, info(3)).unwrap();
+        check_factor_jacobians(&f, &v, 1e-6, 1e-6).map_err(TestCaseError::fail)?;
     }
 
     #[test]

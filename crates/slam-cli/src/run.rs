@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use pgo_core::factors::{BetweenFactor, PlanarTieFactor, PriorFactor};
+use pgo_core::factors::{BetweenFactor, BodyVelocityFactor, PlanarTieFactor, PriorFactor};
 use pgo_core::g2o::{
     Dimension, Edge, EdgeKind as G2oEdgeKind, G2oGraph, QuaternionSemantics, Vertex,
 };
@@ -301,6 +301,14 @@ impl PoseGraphFactors for PgoFactors {
         noise: NoiseModel,
     ) -> Result<Box<dyn Factor>, Self::Error> {
         Ok(Box::new(PriorFactor::new(key, prior, noise)?))
+    }
+    fn body_velocity(
+        &self,
+        key: Key<NavState>,
+        measured: Vector3<f64>,
+        noise: NoiseModel,
+    ) -> Result<Box<dyn Factor>, Self::Error> {
+        Ok(Box::new(BodyVelocityFactor::new(key, measured, noise)?))
     }
     fn bias_prior(
         &self,

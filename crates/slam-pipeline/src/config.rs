@@ -22,6 +22,8 @@
 //! initial_velocity_sigma_m_s = 1.0
 //! initial_accel_bias_sigma_m_s2 = 0.1
 //! initial_gyro_bias_sigma_rad_s = 0.02
+//! nonholonomic_sigmas_m_s = [0.05, 0.05]
+//! wheel_speed_sigma_m_s = 0.05
 //! max_imu_wait_s = 0.5
 //!
 //! [graph]
@@ -185,6 +187,14 @@ pub struct InertialSettings {
     /// Standard deviation (rad/s) of the zero-mean prior on the first gyroscope bias.
     /// Default 0.02.
     pub initial_gyro_bias_sigma_rad_s: f64,
+    /// Standard deviations (m/s) of the base's sideways and vertical velocity about zero at
+    /// every keyframe with a state: a wheeled base does not slide (the non-holonomic
+    /// constraint). Without it the velocity, which only the laser edges' positions pin down,
+    /// is free to bend the trajectory within their covariance. Default `[0.05, 0.05]`.
+    pub nonholonomic_sigmas_m_s: [f64; 2],
+    /// Standard deviation (m/s) of the base's forward speed against the wheel odometry's at
+    /// the keyframe's stamp (when odometry covers it). Default 0.05.
+    pub wheel_speed_sigma_m_s: f64,
     /// How long (s, stream time) a scan may wait for the IMU to cover its sweep before it is
     /// processed with what there is. Default 0.5 s.
     pub max_imu_wait_s: f64,
@@ -197,6 +207,8 @@ impl Default for InertialSettings {
             initial_velocity_sigma_m_s: 1.0,
             initial_accel_bias_sigma_m_s2: 0.1,
             initial_gyro_bias_sigma_rad_s: 0.02,
+            nonholonomic_sigmas_m_s: [0.05, 0.05],
+            wheel_speed_sigma_m_s: 0.05,
             max_imu_wait_s: 0.5,
         }
     }
@@ -310,6 +322,10 @@ impl PipelineConfig {
         positive("imu.initial_velocity_sigma_m_s", self.imu.initial_velocity_sigma_m_s)?;
         positive("imu.initial_accel_bias_sigma_m_s2", self.imu.initial_accel_bias_sigma_m_s2)?;
         positive("imu.initial_gyro_bias_sigma_rad_s", self.imu.initial_gyro_bias_sigma_rad_s)?;
+        for s in self.imu.nonholonomic_sigmas_m_s {
+            positive("imu.nonholonomic_sigmas_m_s", s)?;
+        }
+        positive("imu.wheel_speed_sigma_m_s", self.imu.wheel_speed_sigma_m_s)?;
         if !(self.imu.max_imu_wait_s.is_finite() && self.imu.max_imu_wait_s >= 0.0) {
             return Err(PipelineError::Config {
                 key: "imu.max_imu_wait_s",

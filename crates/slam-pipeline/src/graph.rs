@@ -56,6 +56,13 @@ pub trait PoseGraphFactors {
         prior: NavState,
         noise: NoiseModel,
     ) -> Result<Box<dyn Factor>, Self::Error>;
+    /// The state's velocity in its own body frame measured: `r = Rᵀ v − z` (3-dimensional).
+    fn body_velocity(
+        &self,
+        key: Key<NavState>,
+        measured: nalgebra::Vector3<f64>,
+        noise: NoiseModel,
+    ) -> Result<Box<dyn Factor>, Self::Error>;
     /// A prior on an IMU bias (6-dimensional, `[acc; gyro]`).
     fn bias_prior(
         &self,

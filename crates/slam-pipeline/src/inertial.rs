@@ -7,8 +7,11 @@
 //! gravity along `−z`), `b{j}` the IMU bias. A tie factor holds the state's pose at
 //! `L(X_j) · S⁻¹` (`S = base_from_sensor`; its roll, pitch and height within the plane's
 //! sigmas); the IMU stage's factor links `(v{j−1}, b{j−1})` to `(v{j}, b{j})` over the samples
-//! between the keyframes' stamps, pre-integrated with `b{j−1}`'s estimate; the initial value of
-//! `v{j}` is the tie's pose with the IMU's predicted velocity, `b{j}` starts at `b{j−1}`.
+//! between the keyframes' stamps, pre-integrated with `b{j−1}`'s estimate; a body-velocity
+//! factor holds the base's sideways and vertical velocity near zero (a wheeled base does not
+//! slide) and its forward speed near the wheel odometry's when that covers the stamp. The
+//! initial value of `v{j}` is the tie's pose with the IMU's predicted velocity, `b{j}` starts
+//! at `b{j−1}`.
 //!
 //! **Initialisation.** The first keyframe whose stamp the samples cover gets the first state:
 //! the tie's pose, zero velocity with a prior of `initial_velocity_sigma_m_s` (a static start,
@@ -168,6 +171,7 @@ impl Inertial {
         stamp: Timestamp,
         world_from_sensor: &Se2,
         sensor_from_body: &Se3,
+        wheel_speed_m_s: Option<f64>,
         factors: &F,
         imu: &mut I,
         graph: &mut FactorGraph,
@@ -234,6 +238,16 @@ impl Inertial {
                     *sensor_from_body,
                     noise(&self.settings.tie_sigmas)?,
                 )
+                .map_err(stage)?,
+        );
+        // the base does not slide; the wheels know its forward speed when they cover the stamp
+        let [lateral, vertical] = self.settings.nonholonomic_sigmas_m_s;
+        let forward =
+            if wheel_speed_m_s.is_some() { self.settings.wheel_speed_sigma_m_s } else { 1e3 };
+        let measured = slam_core::nalgebra::Vector3::new(wheel_speed_m_s.unwrap_or(0.0), 0.0, 0.0);
+        graph.add_boxed(
+            factors
+                .body_velocity(nav_key(id), measured, noise(&[forward, lateral, vertical])?)
                 .map_err(stage)?,
         );
         match imu_factor {

@@ -675,6 +675,7 @@ where
                 }
                 _ => self.graph.add_keyframe(stamp, pose, points32),
             };
+            let wheel_speed = self.wheel_speed_at(stamp);
             if let Some(inertial) = &mut self.inertial {
                 let world = self.graph.keyframes()[id as usize].world_from_sensor;
                 inertial.add_keyframe(
@@ -682,6 +683,7 @@ where
                     stamp,
                     &world,
                     &scan.base_from_sensor.inverse(),
+                    wheel_speed,
                     &self.stages.factors,
                     &mut self.stages.imu,
                     &mut self.factor_graph,
@@ -824,6 +826,18 @@ where
         {
             self.recent_scans.pop_front();
         }
+    }
+
+    /// The base's forward speed at `t` from the wheel odometry (central difference over
+    /// ±10 ms of the interpolated readings), when it covers `t` and is used.
+    fn wheel_speed_at(&self, t: Timestamp) -> Option<f64> {
+        if !self.config.motion.use_wheel_odometry {
+            return None;
+        }
+        let at =
+            |dt_ns: i64| self.odometry_track.pose_at(Timestamp::from_nanos(t.as_nanos() + dt_ns));
+        let (a, b) = (at(-10_000_000)?, at(10_000_000)?);
+        Some(a.between(&b).log().x / 0.02)
     }
 
     fn fallback_information(&self) -> DMatrix<f64> {

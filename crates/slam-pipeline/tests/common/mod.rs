@@ -308,6 +308,14 @@ impl PoseGraphFactors for TestFactors {
     ) -> Result<Box<dyn Factor>, StubError> {
         Ok(Box::new(KeysFactor { kind: "nav prior", keys: vec![key.id()], noise }))
     }
+    fn body_velocity(
+        &self,
+        key: Key<NavState>,
+        _measured: slam_core::nalgebra::Vector3<f64>,
+        noise: NoiseModel,
+    ) -> Result<Box<dyn Factor>, StubError> {
+        Ok(Box::new(KeysFactor { kind: "velocity", keys: vec![key.id()], noise }))
+    }
     fn bias_prior(
         &self,
         key: Key<ImuBias>,
