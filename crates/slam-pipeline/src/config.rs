@@ -23,7 +23,7 @@
 //! initial_accel_bias_sigma_m_s2 = 0.1
 //! initial_gyro_bias_sigma_rad_s = 0.02
 //! nonholonomic_sigmas_m_s = [0.05, 0.05]
-//! wheel_speed_sigma_m_s = 0.05
+//! local_map_edges = 20
 //! max_imu_wait_s = 0.5
 //!
 //! [graph]
@@ -192,9 +192,11 @@ pub struct InertialSettings {
     /// constraint). Without it the velocity, which only the laser edges' positions pin down,
     /// is free to bend the trajectory within their covariance. Default `[0.05, 0.05]`.
     pub nonholonomic_sigmas_m_s: [f64; 2],
-    /// Standard deviation (m/s) of the base's forward speed against the wheel odometry's at
-    /// the keyframe's stamp (when odometry covers it). Default 0.05.
-    pub wheel_speed_sigma_m_s: f64,
+    /// Each keyframe is also tied to the `local_map_edges − 1` keyframes before its previous
+    /// one by the front end's relative pose (its scan was registered against the local map
+    /// they make), the registration's information shared among those edges; 0 or 1: the
+    /// odometry edge alone. Default 20 (lidar-odometry's local map).
+    pub local_map_edges: usize,
     /// How long (s, stream time) a scan may wait for the IMU to cover its sweep before it is
     /// processed with what there is. Default 0.5 s.
     pub max_imu_wait_s: f64,
@@ -208,7 +210,7 @@ impl Default for InertialSettings {
             initial_accel_bias_sigma_m_s2: 0.1,
             initial_gyro_bias_sigma_rad_s: 0.02,
             nonholonomic_sigmas_m_s: [0.05, 0.05],
-            wheel_speed_sigma_m_s: 0.05,
+            local_map_edges: 20,
             max_imu_wait_s: 0.5,
         }
     }
@@ -325,7 +327,7 @@ impl PipelineConfig {
         for s in self.imu.nonholonomic_sigmas_m_s {
             positive("imu.nonholonomic_sigmas_m_s", s)?;
         }
-        positive("imu.wheel_speed_sigma_m_s", self.imu.wheel_speed_sigma_m_s)?;
+
         if !(self.imu.max_imu_wait_s.is_finite() && self.imu.max_imu_wait_s >= 0.0) {
             return Err(PipelineError::Config {
                 key: "imu.max_imu_wait_s",

@@ -206,6 +206,20 @@ impl KeyframeGraph {
         self.edges.push(GraphEdge { kind: EdgeKind::Odometry, from, to, measured, information });
         Ok(())
     }
+    /// Adds an odometry edge `from → to` between non-consecutive keyframes (the front end's
+    /// relative pose of two keyframes of its local map), information `information × scale`.
+    pub fn add_local_edge(
+        &mut self,
+        from: u64,
+        to: u64,
+        measured: Se2,
+        information: &DMatrix<f64>,
+        scale: f64,
+    ) -> Result<(), PipelineError> {
+        let information = information3("local-map edge", from, to, information, scale)?;
+        self.edges.push(GraphEdge { kind: EdgeKind::Odometry, from, to, measured, information });
+        Ok(())
+    }
     /// Adds a loop edge `matched → query`; a second closure of the same pair replaces nothing
     /// and is not added (returns `false`), nor is one naming an unknown keyframe, a keyframe
     /// with itself, or consecutive keyframes (the odometry edge holds those).

@@ -9,9 +9,8 @@
 //! sigmas); the IMU stage's factor links `(v{j−1}, b{j−1})` to `(v{j}, b{j})` over the samples
 //! between the keyframes' stamps, pre-integrated with `b{j−1}`'s estimate; a body-velocity
 //! factor holds the base's sideways and vertical velocity near zero (a wheeled base does not
-//! slide) and its forward speed near the wheel odometry's when that covers the stamp. The
-//! initial value of `v{j}` is the tie's pose with the IMU's predicted velocity, `b{j}` starts
-//! at `b{j−1}`.
+//! slide). The initial value of `v{j}` is the tie's pose with the IMU's predicted velocity,
+//! `b{j}` starts at `b{j−1}`.
 //!
 //! **Initialisation.** The first keyframe whose stamp the samples cover gets the first state:
 //! the tie's pose, zero velocity with a prior of `initial_velocity_sigma_m_s` (a static start,
@@ -171,7 +170,6 @@ impl Inertial {
         stamp: Timestamp,
         world_from_sensor: &Se2,
         sensor_from_body: &Se3,
-        wheel_speed_m_s: Option<f64>,
         factors: &F,
         imu: &mut I,
         graph: &mut FactorGraph,
@@ -240,14 +238,14 @@ impl Inertial {
                 )
                 .map_err(stage)?,
         );
-        // the base does not slide; the wheels know its forward speed when they cover the stamp
+        // the base does not slide (its forward speed is left to the IMU and the laser: the
+        // wheel odometry's scale error and slips made it worse, 0.0097 -> 0.082 m on
+        // sim:office 30 s)
         let [lateral, vertical] = self.settings.nonholonomic_sigmas_m_s;
-        let forward =
-            if wheel_speed_m_s.is_some() { self.settings.wheel_speed_sigma_m_s } else { 1e3 };
-        let measured = slam_core::nalgebra::Vector3::new(wheel_speed_m_s.unwrap_or(0.0), 0.0, 0.0);
+        let measured = slam_core::nalgebra::Vector3::zeros();
         graph.add_boxed(
             factors
-                .body_velocity(nav_key(id), measured, noise(&[forward, lateral, vertical])?)
+                .body_velocity(nav_key(id), measured, noise(&[1e3, lateral, vertical])?)
                 .map_err(stage)?,
         );
         match imu_factor {

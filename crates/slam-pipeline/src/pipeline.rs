@@ -259,6 +259,8 @@ pub struct Pipeline<O, L, G, F, D, I> {
     imu_poses: Vec<StampedPose<Se3>>,
     /// The previous scan's stamp (for the IMU's motion guess).
     previous_stamp: Option<Timestamp>,
+    /// The latest keyframes' front-end poses (in its current world frame).
+    local_keyframes: VecDeque<(u64, Se2)>,
 }
 
 fn stage_err(
@@ -368,6 +370,7 @@ where
             inertial,
             imu_poses: Vec::new(),
             previous_stamp: None,
+            local_keyframes: VecDeque::new(),
         })
     }
 
@@ -668,6 +671,35 @@ where
                         None => (fallback, 1.0),
                     };
                     self.graph.add_odometry_edge(last.id, measured, &info, scale)?;
+                    // IMU variants: the front end registered this scan against its local map,
+                    // so its pose is measured relative to each keyframe there, not only to the
+                    // last; without those edges the IMU bends the chain within the edges'
+                    // covariance. They share one edge's information: with the registration's
+                    // full information each (their correlation ignored) the graph grows so
+                    // sure of itself that the loop closer finds almost every closure redundant
+                    // (sim:office 120 s: 3 closures, ATE 0.0081 m; shared: 11, 0.0083 m;
+                    // without the edges 57, 0.0153 m).
+                    let older = self.config.imu.local_map_edges.saturating_sub(1);
+                    if self.inertial.is_some() && older > 0 {
+                        let pairs: Vec<(u64, Se2)> = self
+                            .local_keyframes
+                            .iter()
+                            .rev()
+                            .skip(1)
+                            .take(older)
+                            .map(|(id, p)| (*id, p.between(&pose)))
+                            .collect();
+                        let share = 1.0 / pairs.len().max(1) as f64;
+                        for (from, measured) in pairs {
+                            self.graph.add_local_edge(
+                                from,
+                                last.id + 1,
+                                measured,
+                                &info,
+                                scale * share,
+                            )?;
+                        }
+                    }
                     let covariance = self.propagate_drift(&measured, &(info * scale));
                     self.last_step = Some(PendingStep { from: last.id, measured, covariance });
                     let world = last.world_from_sensor.compose(&measured);
@@ -675,7 +707,6 @@ where
                 }
                 _ => self.graph.add_keyframe(stamp, pose, points32),
             };
-            let wheel_speed = self.wheel_speed_at(stamp);
             if let Some(inertial) = &mut self.inertial {
                 let world = self.graph.keyframes()[id as usize].world_from_sensor;
                 inertial.add_keyframe(
@@ -683,7 +714,6 @@ where
                     stamp,
                     &world,
                     &scan.base_from_sensor.inverse(),
-                    wheel_speed,
                     &self.stages.factors,
                     &mut self.stages.imu,
                     &mut self.factor_graph,
@@ -691,6 +721,10 @@ where
                 )?;
             }
             self.last_keyframe_odom = Some(pose);
+            self.local_keyframes.push_back((id, pose));
+            if self.local_keyframes.len() > 32 {
+                self.local_keyframes.pop_front();
+            }
             self.scans.push(ScanPose {
                 stamp,
                 keyframe: id,
@@ -828,18 +862,6 @@ where
         }
     }
 
-    /// The base's forward speed at `t` from the wheel odometry (central difference over
-    /// ±10 ms of the interpolated readings), when it covers `t` and is used.
-    fn wheel_speed_at(&self, t: Timestamp) -> Option<f64> {
-        if !self.config.motion.use_wheel_odometry {
-            return None;
-        }
-        let at =
-            |dt_ns: i64| self.odometry_track.pose_at(Timestamp::from_nanos(t.as_nanos() + dt_ns));
-        let (a, b) = (at(-10_000_000)?, at(10_000_000)?);
-        Some(a.between(&b).log().x / 0.02)
-    }
-
     fn fallback_information(&self) -> DMatrix<f64> {
         let s = self.config.graph.odometry_sigmas;
         DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
@@ -956,6 +978,9 @@ where
             let corrected_from_world = last.world_from_sensor.compose(&last_odom.inverse());
             self.stages.odometry.correct(&corrected_from_world);
             for (_, p) in &mut self.recent_scans {
+                *p = corrected_from_world.compose(p);
+            }
+            for (_, p) in &mut self.local_keyframes {
                 *p = corrected_from_world.compose(p);
             }
             self.last_keyframe_odom = Some(last.world_from_sensor);

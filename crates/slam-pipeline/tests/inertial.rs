@@ -68,12 +68,17 @@ fn every_keyframe_the_samples_cover_gets_a_state_a_bias_a_tie_and_an_imu_factor(
         st.imu.intervals.iter().map(|i| (i.0, i.1)).collect();
     let stamps: Vec<Timestamp> = out.graph.keyframes().iter().map(|k| k.stamp).collect();
     assert_eq!(intervals, stamps.windows(2).map(|w| (w[0], w[1])).collect::<Vec<_>>());
+    // each keyframe is also tied to the older keyframes of the local map (up to 19 before
+    // its previous one): 2 ← 0; 3 ← 1, 0; 4 ← 2, 1, 0
+    let local: Vec<(u64, u64)> =
+        out.graph.edges().iter().filter(|e| e.to > e.from + 1).map(|e| (e.from, e.to)).collect();
+    assert_eq!(local, [(0, 2), (1, 3), (0, 3), (2, 4), (1, 4), (0, 4)]);
     // the last optimisation saw: keyframe poses, states and biases; the gauge prior, the
-    // odometry edges, a tie and a body-velocity factor per state, the IMU factors and the
-    // first state's two priors
+    // odometry and local-map edges, a tie and a body-velocity factor per state, the IMU
+    // factors and the first state's two priors
     let (n_factors, n_values) = *st.optimizer.graphs.last().expect("optimised");
     assert_eq!(n_values, 5 + 5 + 5);
-    assert_eq!(n_factors, 1 + 4 + 5 + 5 + 4 + 2);
+    assert_eq!(n_factors, 1 + 4 + 6 + 5 + 5 + 4 + 2);
     // every scan after the first state has the IMU's guess; the stub moves 1 m/s along x
     assert!(out.summary.imu_guesses >= 7, "{}", out.summary.imu_guesses);
     let g = st.odometry.guesses.last().copied().flatten().expect("a guess");
