@@ -1,9 +1,10 @@
-//! `cargo xtask bench slam`: wall time and real-time factor of `slam run` (variant lloa-pgo,
-//! default configuration) on every shared log, `$SLAM_DATA/carmen/intel.clf.bz2` and
+//! `cargo xtask bench slam`: wall time and real-time factor of `slam run` (default
+//! configuration) on every shared log with lloa-pgo, `$SLAM_DATA/carmen/intel.clf.bz2` and
 //! `aces.clf.bz2`, and on the built-in scenarios `sim:office` and `sim:fast` (120 s each, their
-//! sweeps deskewed). One measurement run; with `--json` the last stdout line is one JSON object
-//! `{"logs": [{log, duration_s, wall_s, realtime_factor, keyframes, loop_closures,
-//! scan_time_ms: {p50, p99, max}, ate_rmse_m, deskew}]}` (`ate_rmse_m` null without truth; xtask
+//! sweeps deskewed) with lloa-pgo and with lloa-imupi-pgo. One measurement run; with `--json`
+//! the last stdout line is one JSON object `{"logs": [{log, variant, duration_s, wall_s,
+//! realtime_factor, keyframes, loop_closures, scan_time_ms: {p50, p99, max}, ate_rmse_m,
+//! deskew}]}` (`ate_rmse_m` null without truth; xtask
 //! takes medians over runs). Each log runs the release `slam` binary as a user would, in one
 //! process, single-threaded pipeline; `wall_s` is the binary's own pipeline time (reading and
 //! decompressing the log included, writing the outputs not).
@@ -27,22 +28,26 @@ fn main() {
     let json = std::env::args().any(|a| a == "--json");
     let out_root = std::env::temp_dir().join(format!("slam-bench-{}", std::process::id()));
     let mut logs = Vec::new();
-    let mut datasets: Vec<(&str, PathBuf)> = Vec::new();
+    let mut datasets: Vec<(&str, PathBuf, &str)> = Vec::new();
     for log in LOGS {
         let path = data_dir().join("carmen").join(format!("{log}.clf.bz2"));
         if !path.is_file() {
             eprintln!("bench slam: {} is missing; skipped", path.display());
             continue;
         }
-        datasets.push((log, path));
+        datasets.push((log, path, "lloa-pgo"));
     }
-    datasets.extend(SCENARIOS.iter().map(|s| (*s, PathBuf::from(s))));
-    for (log, path) in datasets {
-        let out = out_root.join(log.replace(':', "-"));
+    for s in SCENARIOS {
+        for variant in ["lloa-pgo", "lloa-imupi-pgo"] {
+            datasets.push((s, PathBuf::from(s), variant));
+        }
+    }
+    for (log, path, variant) in datasets {
+        let out = out_root.join(format!("{}-{variant}", log.replace(':', "-")));
         let result = Command::new(env!("CARGO_BIN_EXE_slam"))
             .args(["--json", "run"])
             .arg(&path)
-            .args(["--variant", "lloa-pgo", "--out"])
+            .args(["--variant", variant, "--out"])
             .arg(&out)
             .output()
             .expect("the slam binary runs");
@@ -54,6 +59,7 @@ fn main() {
         let report: Value = serde_json::from_str(text.trim()).expect("one JSON object");
         logs.push(json!({
             "log": log,
+            "variant": variant,
             "duration_s": report["duration_s"],
             "wall_s": report["wall_s"],
             "realtime_factor": report["realtime_factor"],
@@ -65,7 +71,7 @@ fn main() {
         }));
         if !json {
             eprintln!(
-                "{log}: {} s of data in {} s, {}× real time",
+                "{log} {variant}: {} s of data in {} s, {}× real time",
                 report["duration_s"], report["wall_s"], report["realtime_factor"]
             );
         }
