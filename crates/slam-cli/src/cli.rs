@@ -312,8 +312,9 @@ pub(crate) enum RunVariant {
 /// Arguments of `slam run`.
 #[derive(Debug, Args)]
 pub(crate) struct RunArgs {
-    /// Dataset: a CARMEN log (.clf, plain/gz/bz2), a slam-sim folder, or `sim:NAME[:SECONDS]`
-    /// for a built-in simulated scenario (office, park, crowd, corridor, fast; 120 s by default).
+    /// Dataset: a CARMEN log (.clf, plain/gz/bz2), a slam-sim folder, or
+    /// `sim:NAME[:SECONDS[:SEED]]` for a built-in simulated scenario (office, park, crowd,
+    /// corridor, fast; 120 s and seed 1 by default).
     pub(crate) dataset: String,
     /// Model variant (default: the config file's, else lloa-pgo).
     #[arg(long, value_enum)]

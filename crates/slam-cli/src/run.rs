@@ -1,6 +1,6 @@
 //! `slam run DATASET --out DIR`: the SLAM pipeline end to end (architecture.md §7).
 //!
-//! The dataset kind is detected from the content: `sim:NAME[:SECONDS]` is a built-in simulated
+//! The dataset kind is detected from the content: `sim:NAME[:SECONDS[:SEED]]` is a built-in simulated
 //! scenario (no data needed; slam-sim's world, 120 s by default); a folder is a `slam sim`
 //! folder (ATE against its `groundtruth.tum`); any other file is a CARMEN log (plain, gzip or
 //! bzip2). The stages are chosen here,
@@ -336,10 +336,10 @@ fn se3_of(p: &Se2) -> Se3 {
     Se3::new(So3::exp(&Vector3::new(0.0, 0.0, p.angle_rad())), Vector3::new(t.x, t.y, 0.0))
 }
 
-/// A built-in scenario `sim:NAME[:SECONDS]`: the scans (sensor = body), the wheel odometry and
+/// A built-in scenario `sim:NAME[:SECONDS[:SEED]]`: the scans (sensor = body), the wheel odometry and
 /// the IMU of slam-sim, merged into one stream, and the true body poses at the scan stamps.
 fn simulated(spec: &str) -> Result<Source> {
-    let mut parts = spec.splitn(2, ':');
+    let mut parts = spec.splitn(3, ':');
     let name = parts.next().unwrap_or_default();
     let duration_s: f64 = match parts.next() {
         Some(s) => s
@@ -347,10 +347,16 @@ fn simulated(spec: &str) -> Result<Source> {
             .with_context(|| format!("`{s}` in `sim:{spec}` is not a duration in seconds"))?,
         None => 120.0,
     };
+    let seed: u64 = match parts.next() {
+        Some(s) => s.parse().with_context(|| {
+            format!("`{s}` in `sim:{spec}` is not a seed (an unsigned integer)")
+        })?,
+        None => 1,
+    };
     let scenario: slam_sim::Scenario = name.parse()?;
     let sim = slam_sim::Simulation::new(slam_sim::SimConfig {
         duration_s,
-        ..slam_sim::SimConfig::new(scenario, 1)
+        ..slam_sim::SimConfig::new(scenario, seed)
     })?;
     Ok(Source::Sim { name: scenario.name().to_owned(), sim: Box::new(sim) })
 }

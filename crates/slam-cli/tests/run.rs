@@ -44,6 +44,13 @@ fn a_simulated_office_runs_end_to_end_and_identically_on_one_and_two_threads() {
         outputs.push((tum, g2o));
     }
     assert!(outputs[0] == outputs[1], "trajectory or graph differ between 1 and 2 threads");
+    // the seed is the third field (1 by default): another seed, another world's noise
+    let dir = out_dir("slam-run-office-seed2");
+    let d = dir.to_str().expect("utf-8 path");
+    let out = slam(&["--json", "run", "sim:office:6:2", "--out", d], "1");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let tum = std::fs::read_to_string(dir.join("trajectory.tum")).expect("trajectory");
+    assert_ne!(tum, outputs[0].0, "seed 2 gives other scans");
 }
 
 #[test]
@@ -55,6 +62,8 @@ fn bad_datasets_and_configs_are_errors_naming_them() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("/no/such/log.clf"));
     let out = slam(&["run", "sim:atlantis", "--out", d], "1");
     assert!(!out.status.success());
+    let out = slam(&["run", "sim:office:1:minus-one", "--out", d], "1");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not a seed"));
     let config = out_dir("slam-run-bad.toml");
     std::fs::write(&config, "[pipeline]\nvariant = \"lloa\"\ntypo = 1\n").expect("write");
     let out = slam(
