@@ -23,6 +23,28 @@ fn lift(p: &Se2) -> Se3 {
     Se3::new(So3::exp(&Vector3::new(0.0, 0.0, p.angle_rad())), Vector3::new(t.x, t.y, 0.0))
 }
 
+/// The combined pre-integration parameters of the simulator's IMU model.
+fn combined_params(cfg: &slam_sim::ImuConfig) -> CombinedParams {
+    let imu = PreintegrationParams::z_up(
+        cfg.gravity_m_s2,
+        cfg.accel_noise_density,
+        cfg.gyro_noise_density,
+        1e-4,
+    )
+    .expect("valid densities");
+    CombinedParams::from_sigmas(imu, cfg.accel_bias_random_walk, cfg.gyro_bias_random_walk)
+        .expect("valid random walks")
+}
+
+/// Samples centred on their period (shifted back by half of it).
+fn centred(samples: &[ImuSample], rate_hz: f64) -> Vec<ImuSample> {
+    let half_ns = (0.5e9 / rate_hz).round() as i64;
+    samples
+        .iter()
+        .map(|s| ImuSample { t: Timestamp::from_nanos(s.t.as_nanos() - half_ns), ..*s })
+        .collect()
+}
+
 fn gaussian(rng: &mut impl Rng) -> f64 {
     let (u, v): (f64, f64) = (rng.random::<f64>().max(1e-300), rng.random());
     (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
@@ -37,27 +59,13 @@ fn combined_imu_factors_recover_the_true_velocities_and_biases() {
     .expect("valid");
     let cfg = sim.config().imu;
     let imu = sim.imu();
-    let params = PreintegrationParams::z_up(
-        cfg.gravity_m_s2,
-        cfg.accel_noise_density,
-        cfg.gyro_noise_density,
-        1e-4,
-    )
-    .expect("valid densities");
-    let params =
-        CombinedParams::from_sigmas(params, cfg.accel_bias_random_walk, cfg.gyro_bias_random_walk)
-            .expect("valid random walks");
+    let params = combined_params(&cfg);
     let n = (DURATION_S / KEYFRAME_S) as usize - 1;
     let stamp = |k: usize| Timestamp::from_nanos((k as f64 * KEYFRAME_S * 1e9).round() as i64);
     let truth: Vec<_> = (0..=n).map(|k| sim.route().state_at(stamp(k))).collect();
     let sample_index = |k: usize| imu.samples.partition_point(|s| s.t < stamp(k));
     // instantaneous readings centred on their period (see the consistency test below)
-    let half_ns = (0.5e9 / cfg.rate_hz).round() as i64;
-    let centred: Vec<ImuSample> = imu
-        .samples
-        .iter()
-        .map(|s| ImuSample { t: Timestamp::from_nanos(s.t.as_nanos() - half_ns), ..*s })
-        .collect();
+    let centred = centred(&imu.samples, cfg.rate_hz);
 
     let (x, v, b) = (
         |k| Key::<Se2>::new(b'x', k),
@@ -179,16 +187,7 @@ fn the_combined_factor_is_consistent_with_the_simulators_truth() {
             .expect("valid");
     let cfg = sim.config().imu;
     let imu = sim.imu();
-    let params = PreintegrationParams::z_up(
-        cfg.gravity_m_s2,
-        cfg.accel_noise_density,
-        cfg.gyro_noise_density,
-        1e-4,
-    )
-    .expect("valid densities");
-    let params =
-        CombinedParams::from_sigmas(params, cfg.accel_bias_random_walk, cfg.gyro_bias_random_walk)
-            .expect("valid random walks");
+    let params = combined_params(&cfg);
     let nav = |k: usize| {
         let s = &imu.states[k];
         let pose = lift(&s.world_from_body);
@@ -206,12 +205,7 @@ fn the_combined_factor_is_consistent_with_the_simulators_truth() {
     };
     // the simulator's samples are instantaneous readings; pre-integration holds each from its
     // time to the next one's, so they are centred on their period (slam run's `time_offset_s`)
-    let half_ns = (0.5e9 / cfg.rate_hz).round() as i64;
-    let centred: Vec<ImuSample> = imu
-        .samples
-        .iter()
-        .map(|s| ImuSample { t: Timestamp::from_nanos(s.t.as_nanos() - half_ns), ..*s })
-        .collect();
+    let centred = centred(&imu.samples, cfg.rate_hz);
     let step = 50; // 0.25 s intervals at 200 Hz
     let starts: Vec<usize> = (0..imu.samples.len() - step).step_by(step).collect();
     let mean =

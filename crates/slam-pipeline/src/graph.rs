@@ -201,10 +201,7 @@ impl KeyframeGraph {
         information: &DMatrix<f64>,
         scale: f64,
     ) -> Result<(), PipelineError> {
-        let to = from + 1;
-        let information = information3("odometry edge", from, to, information, scale)?;
-        self.edges.push(GraphEdge { kind: EdgeKind::Odometry, from, to, measured, information });
-        Ok(())
+        self.push_odometry_edge("odometry edge", from, from + 1, measured, information, scale)
     }
     /// Adds an odometry edge `from → to` between non-consecutive keyframes (the front end's
     /// relative pose of two keyframes of its local map), information `information × scale`.
@@ -216,7 +213,18 @@ impl KeyframeGraph {
         information: &DMatrix<f64>,
         scale: f64,
     ) -> Result<(), PipelineError> {
-        let information = information3("local-map edge", from, to, information, scale)?;
+        self.push_odometry_edge("local-map edge", from, to, measured, information, scale)
+    }
+    fn push_odometry_edge(
+        &mut self,
+        what: &'static str,
+        from: u64,
+        to: u64,
+        measured: Se2,
+        information: &DMatrix<f64>,
+        scale: f64,
+    ) -> Result<(), PipelineError> {
+        let information = information3(what, from, to, information, scale)?;
         self.edges.push(GraphEdge { kind: EdgeKind::Odometry, from, to, measured, information });
         Ok(())
     }

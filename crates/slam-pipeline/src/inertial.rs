@@ -50,13 +50,6 @@ pub(crate) fn lifted(p: &Se2) -> Se3 {
     )
 }
 
-/// The planar part (x, y, yaw) of a 3-D pose.
-pub(crate) fn planar_part(p: &Se3) -> Se2 {
-    let t = p.translation();
-    let r = p.rotation().matrix();
-    Se2::new(t.x, t.y, r[(1, 0)].atan2(r[(0, 0)]))
-}
-
 /// The latest keyframe with a state, and its estimate.
 #[derive(Clone, Copy, Debug)]
 struct Anchor {

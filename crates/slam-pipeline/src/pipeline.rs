@@ -14,7 +14,7 @@ use slam_core::{
 use crate::config::{DeskewMotion, PipelineConfig, Variant};
 use crate::error::PipelineError;
 use crate::graph::{KeyframeGraph, PoseGraphFactors};
-use crate::inertial::{Inertial, InertialOutput, lifted, planar_part, pose_on};
+use crate::inertial::{Inertial, InertialOutput, lifted, pose_on};
 use crate::motion::{OdometryTrack, sensor_motion};
 use crate::occupancy::OccupancyMap;
 use crate::uncertainty::{GraphUncertainty, PendingStep};
@@ -462,8 +462,9 @@ where
             SensorEvent::Scan(scan) => {
                 validate_scan(index, &scan)?;
                 // a sweep to be deskewed with odometry waits for readings up to its last point
+                let last_point = time_extent(&scan).1;
                 let end = match self.config.deskew.motion {
-                    DeskewMotion::Auto => time_extent(&scan).1,
+                    DeskewMotion::Auto => last_point,
                     DeskewMotion::ConstantVelocity | DeskewMotion::Off => scan.scan.stamp,
                 };
                 let waits = self.config.motion.use_wheel_odometry
@@ -471,7 +472,7 @@ where
                     && !self.odometry_track.is_empty()
                     && self.odometry_track.latest().is_some_and(|l| l < end);
                 // an IMU variant waits for the samples over the sweep (once there are any)
-                let imu_end = self.inertial.as_ref().map(|_| time_extent(&scan).1);
+                let imu_end = self.inertial.as_ref().map(|_| last_point);
                 let waits_imu = match (&self.inertial, imu_end) {
                     (Some(i), Some(e)) => i.latest().is_some_and(|l| l < e),
                     _ => false,
@@ -595,8 +596,9 @@ where
         let stamp = scan.scan.stamp;
         let base_from_sensor = planar(&scan.base_from_sensor);
         let odom = self.odom_pose_at(scan);
-        let imu_poses = self.propagate_imu(scan)?;
-        let points = self.deskewed_points(scan, &base_from_sensor, imu_poses)?;
+        let extent = time_extent(scan);
+        let imu_poses = self.propagate_imu(scan, extent.1)?;
+        let points = self.deskewed_points(scan, extent, &base_from_sensor, imu_poses)?;
         self.odometry_track.forget_before(stamp);
         let guess = match (self.previous_odom, odom) {
             (Some(prev), Some(now)) => Some(sensor_motion(&prev, &now, &base_from_sensor)),
@@ -611,7 +613,7 @@ where
         let imu_guess = match (imu_poses, self.previous_stamp) {
             (true, Some(prev)) => pose_on(&self.imu_poses, prev)
                 .zip(pose_on(&self.imu_poses, stamp))
-                .map(|(a, b)| planar_part(&a.between(&b))),
+                .map(|(a, b)| planar(&a.between(&b))),
             _ => None,
         };
         self.previous_stamp = Some(stamp);
@@ -758,10 +760,9 @@ where
     }
 
     /// IMU variants: the sensor poses propagated from the latest keyframe's estimate to the
-    /// scan's sweep end, into `imu_poses`; whether there are any.
-    fn propagate_imu(&mut self, scan: &ScanEvent) -> Result<bool, PipelineError> {
+    /// scan's sweep end `end`, into `imu_poses`; whether there are any.
+    fn propagate_imu(&mut self, scan: &ScanEvent, end: Timestamp) -> Result<bool, PipelineError> {
         let Some(inertial) = &mut self.inertial else { return Ok(false) };
-        let end = time_extent(scan).1;
         inertial.sensor_poses(
             &mut self.stages.imu,
             end,
@@ -771,11 +772,12 @@ where
     }
 
     /// The scan's points, deskewed to its stamp when it carries per-point times (module
-    /// [`config`](crate::config)'s `[deskew]`), in the plane. `imu_poses`: the IMU's sensor
-    /// poses over the sweep are in `self.imu_poses`.
+    /// [`config`](crate::config)'s `[deskew]`), in the plane. `(lo, hi)`: its [`time_extent`];
+    /// `imu_poses`: the IMU's sensor poses over the sweep are in `self.imu_poses`.
     fn deskewed_points(
         &mut self,
         scan: &ScanEvent,
+        (lo, hi): (Timestamp, Timestamp),
         base_from_sensor: &Se2,
         imu_poses: bool,
     ) -> Result<Vec<Point2<f64>>, PipelineError> {
@@ -794,7 +796,6 @@ where
             return Ok(as_measured());
         }
         let stamp = scan.scan.stamp;
-        let (lo, hi) = time_extent(scan);
         self.knots.clear();
         // the IMU: its propagated poses cover the sweep when they start at or before it
         if mode == DeskewMotion::Auto

@@ -73,6 +73,19 @@ fn run_with(config: PipelineConfig, events: Vec<SensorEvent>) -> (PipelineOutput
     p.finish_with_stages().expect("finishes")
 }
 
+/// Six timed sweeps and wheel odometry at 200 Hz on the true motion (base = sensor), in time
+/// order, a reading before a scan of the same time.
+fn sweeps_with_odometry() -> Vec<SensorEvent> {
+    let mut events: Vec<(Timestamp, SensorEvent)> =
+        (0..6).map(|i| (secs(PERIOD_S * i as f64), sweep(i, true))).collect();
+    for k in 0..=70 {
+        let t = secs(0.005 * k as f64);
+        events.push((t, odometry_event(t, true_pose(0.005 * k as f64))));
+    }
+    events.sort_by_key(|(t, e)| (*t, matches!(e, SensorEvent::Scan(_))));
+    events.into_iter().map(|(_, e)| e).collect()
+}
+
 fn lloa() -> PipelineConfig {
     PipelineConfig { variant: Variant::Lloa, ..PipelineConfig::default() }
 }
@@ -110,14 +123,8 @@ fn wheel_odometry_over_the_sweep_gives_the_knots_and_the_scan_waits_for_it() {
     // odometry at 200 Hz on the true motion (base = sensor), pushed in time order with the
     // scans (a reading before a scan of the same time): a scan arrives at its stamp, before
     // the readings that cover its sweep, so it is deskewed with them only if it waits
-    let mut events: Vec<(Timestamp, SensorEvent)> =
-        (0..6).map(|i| (secs(PERIOD_S * i as f64), sweep(i, true))).collect();
-    for k in 0..=70 {
-        let t = secs(0.005 * k as f64);
-        events.push((t, odometry_event(t, true_pose(0.005 * k as f64))));
-    }
-    events.sort_by_key(|(t, e)| (*t, matches!(e, SensorEvent::Scan(_))));
-    let (out, st) = run_with(lloa(), events.into_iter().map(|(_, e)| e).collect());
+    let events = sweeps_with_odometry();
+    let (out, st) = run_with(lloa(), events);
     let d = out.summary.deskew;
     assert_eq!((d.wheel_odometry, d.constant_velocity, d.no_motion), (6, 0, 0), "{d:?}");
     for i in 0..6 {
@@ -136,14 +143,8 @@ fn wheel_odometry_over_the_sweep_gives_the_knots_and_the_scan_waits_for_it() {
 fn constant_velocity_mode_ignores_the_wheel_odometry() {
     let mut config = lloa();
     config.deskew.motion = DeskewMotion::ConstantVelocity;
-    let mut events: Vec<(Timestamp, SensorEvent)> =
-        (0..6).map(|i| (secs(PERIOD_S * i as f64), sweep(i, true))).collect();
-    for k in 0..=70 {
-        let t = secs(0.005 * k as f64);
-        events.push((t, odometry_event(t, true_pose(0.005 * k as f64))));
-    }
-    events.sort_by_key(|(t, e)| (*t, matches!(e, SensorEvent::Scan(_))));
-    let (out, _) = run_with(config, events.into_iter().map(|(_, e)| e).collect());
+    let events = sweeps_with_odometry();
+    let (out, _) = run_with(config, events);
     let d = out.summary.deskew;
     assert_eq!((d.wheel_odometry, d.constant_velocity, d.no_motion), (0, 3, 3), "{d:?}");
 }
